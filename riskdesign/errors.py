@@ -1,0 +1,47 @@
+"""Exception hierarchy of riskdesign.
+
+Every error raised on purpose by the library derives from
+:class:`RiskDesignError`, and also from the matching built-in (``ValueError``
+or ``TypeError``) so that generic ``except ValueError`` code keeps working.
+Messages follow the pattern ``"<name>: expected <what>, got <value>"``.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "RiskDesignError",
+    "InvalidArgumentError",
+    "InvalidTypeError",
+    "InvalidGraphError",
+    "UnstableError",
+    "ConfigError",
+    "DivergenceError",
+]
+
+
+class RiskDesignError(Exception):
+    """Base class of every error raised on purpose by riskdesign."""
+
+
+class InvalidArgumentError(RiskDesignError, ValueError):
+    """A parameter has a bad value (range, sign, option name, shape)."""
+
+
+class InvalidTypeError(RiskDesignError, TypeError):
+    """A parameter has the wrong type."""
+
+
+class InvalidGraphError(InvalidArgumentError):
+    """The weights violate Assumption 1 (symmetric, non-negative, connected ...)."""
+
+
+class UnstableError(InvalidArgumentError):
+    """The requested operating point lies outside the stability region S."""
+
+
+class ConfigError(InvalidArgumentError):
+    """An experiment configuration file is malformed; names the key path."""
+
+
+class DivergenceError(RiskDesignError, ValueError):
+    """A simulation diverged because its parameters lie outside S."""
