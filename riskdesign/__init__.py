@@ -26,6 +26,13 @@ _EXPORTS = {
     "UnstableError": "errors",
     "ConfigError": "errors",
     "DivergenceError": "errors",
+    "f_min": "limits", "sigma_star": "limits", "risk_limit_constant": "limits", "collision_risk_lower_bound": "limits", "inevitability_threshold": "limits", "OptimalDesign": "limits", "optimal_design": "limits", "vartheta": "limits", "xi_lower_bound": "limits", "xi_infimum": "limits", "f_m": "limits", "TradeoffBound": "limits", "tradeoff_bound": "limits", "rational_coefficients": "rational", "rational_error": "rational",  # limits + rational
+    "kappa": "risk", "collision_risk": "risk", "detachment_risk": "risk",  # risk layer
+    "collision_sigma_thresholds": "risk", "detachment_sigma_thresholds": "risk",
+    "collision_probability": "risk", "detachment_probability": "risk",
+    "JointProbability": "joint", "JointRisk": "joint", "RiskBounds": "joint", "joint_risk": "joint",  # joint risks
+    "intersection_box": "joint", "union_box": "joint", "joint_risk_bounds": "joint", "joint_probability": "joint",
+    "optimize": "design", "DesignResult": "design", "design_objective": "design", "frontier": "frontier", "FrontierResult": "frontier", "run_experiment": "runner", "load_config": "config",  # design + experiments
     # kernel layer
     "f": "kernel",
     "mode_variance": "kernel",
@@ -33,10 +40,21 @@ _EXPORTS = {
     "max_stable_s1": "stability",
     "max_stable_s2": "stability",
     "stability_margin": "stability",
+    "as_weights": "graph",
+    "laplacian": "graph",
+    "gap_covariance": "covariance",
+    "sigma": "covariance",
+    "effective_resistance": "covariance",
+    "mode_report": "covariance",
+    "check_platoon_parameters": "parameters",
+    "Platoon": "parameters",
+    "rightmost_roots": "roots",
+    "simulate": "simulation", "SimulationResult": "simulation", "empirical_sigma": "simulation",
+    "empirical_fraction": "simulation", "discrete_stationary_sigma": "simulation",
 }
 
 # submodules exposed as attributes, e.g. ``riskdesign.topologies.path``
-_SUBMODULES = set()
+_SUBMODULES = {"topologies", "spectral", "graph", "covariance", "parameters"}
 
 __all__ = ["__version__", *_EXPORTS, *sorted(_SUBMODULES)]
 

@@ -19,7 +19,7 @@ its inverse :func:`max_stable_s1`.
 
 All functions are elementwise, broadcast like NumPy, and are jit-, vmap- and
 grad-safe (the Newton solves use a fixed number of iterations and are
-differentiated through the implicit-function theorem).
+differentiated, to any order, through the implicit-function theorem).
 """
 
 from __future__ import annotations
@@ -38,47 +38,74 @@ __all__ = [
 ]
 
 _HALF_PI = jnp.pi / 2
-_NEWTON_STEPS = 40
+_NEWTON_STEPS = 8
 
 
-def _solve_monotone(residual, derivative, target, a0, lo, hi):
-    """Clamped Newton for ``residual(a) = target`` on ``(lo, hi)``.
-
-    The iterations run on stop-gradient values; one last Newton step with
-    gradients restores the exact implicit derivative ``da/dt = 1/residual'(a)``.
-    """
-    t = jax.lax.stop_gradient(target)
+def _newton(residual, derivative, target, a0, lo, hi):
+    """Clamped Newton iterations for ``residual(a) = target`` on ``(lo, hi)``."""
     a = a0
     for _ in range(_NEWTON_STEPS):
-        step = (residual(a) - t) / derivative(a)
-        a = jnp.clip(a - step, lo, hi)
-    a = jax.lax.stop_gradient(a)
-    return a - (residual(a) - target) / derivative(a)
+        a = jnp.clip(a - (residual(a) - target) / derivative(a), lo, hi)
+    return a
 
 
+def _residual_s1(a):
+    return a * jnp.sin(a)
+
+
+def _derivative_s1(a):
+    return jnp.sin(a) + a * jnp.cos(a)
+
+
+def _residual_s2(a):
+    """1 - a cot a, by its Taylor series for small a (no cancellation near s2 = 1)."""
+    a2 = a * a
+    series = a2 * (1 / 3 + a2 * (1 / 45 + a2 * (2 / 945 + a2 * (1 / 4725 + a2 * (2 / 93555)))))
+    return jnp.where(a < 0.05, series, 1 - a / jnp.tan(jnp.maximum(a, 0.05)))
+
+
+def _derivative_s2(a):
+    """d(1 - a cot a)/da = a / sin^2 a - cot a (series for small a)."""
+    a2 = a * a
+    series = a * (2 / 3 + a2 * (4 / 45 + a2 * (12 / 945 + a2 * (8 / 4725))))
+    big = jnp.maximum(a, 0.05)
+    return jnp.where(a < 0.05, series, big / jnp.sin(big) ** 2 - 1 / jnp.tan(big))
+
+
+@jax.custom_jvp
 def _a_from_s1(s1):
     """The a in (0, pi/2) with a sin a = s1 (s1 clipped into (0, pi/2))."""
     s = jnp.clip(s1, 1e-300, _HALF_PI * (1 - 1e-15))
     a0 = jnp.minimum(jnp.sqrt(s), _HALF_PI * 0.999)
-    return _solve_monotone(
-        lambda a: a * jnp.sin(a),
-        lambda a: jnp.sin(a) + a * jnp.cos(a),
-        s, a0, 1e-300, _HALF_PI,
-    )
+    return _newton(_residual_s1, _derivative_s1, s, a0, 1e-300, _HALF_PI)
 
 
+@_a_from_s1.defjvp
+def _a_from_s1_jvp(primals, tangents):
+    # implicit-function theorem; the rule calls the primal again, so higher
+    # derivatives are exact too (d2a/ds2 = -g''(a) a'^2 / g'(a), etc.)
+    (s1,), (s1_dot,) = primals, tangents
+    a = _a_from_s1(s1)
+    return a, s1_dot / _derivative_s1(a)
+
+
+@jax.custom_jvp
 def _a_from_s2(s2):
     """The a in (0, pi/2) with a cot a = s2 (s2 clipped into (0, 1))."""
-    s = jnp.clip(s2, 1e-300, 1 - 1e-16)
-    # initial guess from the two ends: a cot a ~ 1 - a^2/3 and ~ (pi/2 - a) pi/2
+    s = jnp.clip(s2, 1e-300, 1 - 1e-300)
+    # solve 1 - a cot a = 1 - s2 (exact subtraction for s2 >= 1/2); initial
+    # guesses from the two ends: 1 - a cot a ~ a^2/3 and a cot a ~ (pi/2 - a) pi/2
     a_small = jnp.sqrt(3 * (1 - s))
     a_big = _HALF_PI - 2 * s / jnp.pi
-    a0 = jnp.clip(jnp.where(s > 0.5, a_small, a_big), 1e-8, _HALF_PI * (1 - 1e-12))
-    return _solve_monotone(
-        lambda a: a / jnp.tan(a),
-        lambda a: 1 / jnp.tan(a) - a / jnp.sin(a) ** 2,
-        s, a0, 1e-300, _HALF_PI,
-    )
+    a0 = jnp.clip(jnp.where(s > 0.5, a_small, a_big), 1e-300, _HALF_PI * (1 - 1e-12))
+    return _newton(_residual_s2, _derivative_s2, 1 - s, a0, 1e-300, _HALF_PI)
+
+
+@_a_from_s2.defjvp
+def _a_from_s2_jvp(primals, tangents):
+    (s2,), (s2_dot,) = primals, tangents
+    a = _a_from_s2(s2)
+    return a, -s2_dot / _derivative_s2(a)
 
 
 def max_stable_s2(s1):
@@ -111,7 +138,7 @@ def max_stable_s2(s1):
 
     Notes
     -----
-    Paper label ``eq: S``.  Newton on :math:`a\sin a = s_1`, 40 clamped steps.
+    Paper label ``eq: S``.  Newton on :math:`a\sin a = s_1`, 8 clamped steps (converged to rounding level from the initial guess on the whole range).
     """
     ensure_float64()
     s1 = as_float(s1, "s1")

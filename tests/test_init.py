@@ -18,23 +18,16 @@ def test_unknown_attribute_raises():
         rd.nope  # noqa: B018
 
 
-def test_float64_even_if_user_disables_x64():
+def test_float64_even_if_user_disables_x64(monkeypatch):
+    monkeypatch.setattr(rd._config, "_warned", False)
     jax.config.update("jax_enable_x64", False)
     try:
-        with pytest.warns(RuntimeWarning, match="re-enabled jax_enable_x64") if not rd._config._warned else _null():
+        with pytest.warns(RuntimeWarning, match="re-enabled jax_enable_x64"):
             value = rd.f(1.0, 0.3)
         assert value.dtype == jnp.float64
         assert jax.config.jax_enable_x64
     finally:
         jax.config.update("jax_enable_x64", True)
-
-
-class _null:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
 
 
 def test_float32_inputs_are_promoted():

@@ -1,0 +1,175 @@
+"""Command-line interface: ``riskdesign <command> ...`` (also ``python -m riskdesign``).
+
+Each command is one entry ``(name, add_arguments, handler)`` in
+:data:`COMMANDS`:
+
+* ``add_arguments(parser)`` declares the command's arguments on its
+  :class:`argparse.ArgumentParser`;
+* ``handler(args)`` runs it, prints to stdout and returns an exit code
+  (``0`` on success); its docstring's first line is the command's help.
+
+To add a command (e.g. ``run`` or ``reproduce``) write those two functions
+and append one entry.  Handlers import the numerical modules they need
+themselves, so ``riskdesign --help`` stays fast.
+
+Every :class:`~riskdesign.errors.RiskDesignError` raised by a handler
+(including bad command-line values, which handlers convert with
+:func:`parse_real` / :func:`parse_count`) is caught in :func:`main` and
+reported as ONE line ``riskdesign: error: <message>`` on stderr with exit
+code 2, the code argparse uses for usage errors.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Callable, NamedTuple, Sequence
+
+from . import __version__
+from .errors import InvalidArgumentError, InvalidTypeError, RiskDesignError
+
+__all__ = ["main", "build_parser", "COMMANDS", "Command", "parse_real", "parse_count"]
+
+PROG = "riskdesign"
+USAGE_ERROR = 2
+
+
+class Command(NamedTuple):
+    """One subcommand: its name, its argument declarations and its handler."""
+
+    name: str
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    handler: Callable[[argparse.Namespace], int]
+
+
+class _OneLineErrorParser(argparse.ArgumentParser):
+    """argparse parser whose usage errors are one line, like the library's errors."""
+
+    def error(self, message: str):
+        hint = f" (see '{self.prog} --help')"
+        self.exit(USAGE_ERROR, f"{PROG}: error: {message}{hint}\n")
+
+
+def parse_real(text: str, name: str) -> float:
+    """A finite real number from command-line ``text``, or an error naming ``name``."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise InvalidTypeError(f"{name}: expected a real number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise InvalidArgumentError(f"{name}: expected a finite real number, got {text!r}")
+    return value
+
+
+def parse_count(text: str, name: str) -> int:
+    """An integer >= 1 from command-line ``text``, or an error naming ``name``."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise InvalidTypeError(f"{name}: expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise InvalidArgumentError(f"{name}: expected an integer >= 1, got {text!r}")
+    return value
+
+
+def _format(x: float) -> str:
+    return f"{x:.12g}"
+
+
+def _format_complex(z: complex) -> str:
+    return f"{z.real: .10f} {'+' if z.imag >= 0 else '-'} {abs(z.imag):.10f}i"
+
+
+# --------------------------------------------------------------------- f
+
+
+def _add_f_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("s1", metavar="S1", help="lambda*tau (any real number)")
+    parser.add_argument("s2", metavar="S2", help="beta*tau (any real number)")
+    parser.add_argument(
+        "--method", default="lyapunov", metavar="M",
+        help="evaluation method: lyapunov (default, exact), quadrature or rational",
+    )
+
+
+def _run_f(args: argparse.Namespace) -> int:
+    """Evaluate the kernel f(S1, S2) of Lemma 1 and say whether (S1, S2) is in S."""
+    s1, s2 = parse_real(args.s1, "S1"), parse_real(args.s2, "S2")
+    import riskdesign as rd  # lazily: keeps `riskdesign --help` fast
+
+    value = float(rd.f(s1, s2, method=args.method))
+    inside = bool(rd.in_stability_region(s1, s2))
+    print(f"f({_format(s1)}, {_format(s2)}) = {_format(value)}  (method: {args.method})")
+    print(f"in S: {'yes' if inside else 'no (f = inf outside S)'}")
+    return 0
+
+
+# ------------------------------------------------------------- stability
+
+
+def _add_stability_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("s1", metavar="S1", help="lambda*tau > 0")
+    parser.add_argument("s2", metavar="S2", help="beta*tau > 0")
+    parser.add_argument("--k", default="6", metavar="K", help="number of rightmost roots (default 6)")
+
+
+def _run_stability(args: argparse.Namespace) -> int:
+    """Membership in S, stability margin and rightmost characteristic roots (tau = 1)."""
+    s1, s2 = parse_real(args.s1, "S1"), parse_real(args.s2, "S2")
+    k = parse_count(args.k, "--k")
+    for name, value in (("S1", s1), ("S2", s2)):
+        if value <= 0:  # before any work; rightmost_roots would name lam/beta
+            raise InvalidArgumentError(f"{name}: expected a value > 0, got {value!r}")
+    import riskdesign as rd  # lazily: keeps `riskdesign --help` fast
+
+    inside = bool(rd.in_stability_region(s1, s2))
+    margin = float(rd.stability_margin(s1, s2))
+    roots = rd.rightmost_roots(s1, s2, 1.0, k=k)
+    print(f"point: s1 = {_format(s1)}, s2 = {_format(s2)}  (tau = 1, lam = s1, beta = s2)")
+    print(f"in S: {'yes' if inside else 'no'}")
+    print(f"stability margin: {_format(margin)}  (largest stable s1 at this s2: "
+          f"{_format(float(rd.max_stable_s1(s2)))})")
+    print(f"rightmost roots of s^2 + lam (beta + s) e^(-s tau)  ({len(roots)} shown):")
+    for z in roots:
+        print(f"  {_format_complex(complex(z))}")
+    verdict = "all have Re < 0" if bool((roots.real < 0).all()) else "some have Re >= 0"
+    print(f"roots: {verdict}")
+    return 0
+
+
+COMMANDS: list[Command] = [
+    Command("f", _add_f_arguments, _run_f),
+    Command("stability", _add_stability_arguments, _run_stability),
+]
+
+
+def build_parser(commands: Sequence[Command] = COMMANDS) -> argparse.ArgumentParser:
+    """The top-level parser with one subparser per entry of ``commands``."""
+    parser = _OneLineErrorParser(
+        prog=PROG,
+        description="Risk of collision and detachment in delayed stochastic platoons.",
+    )
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_OneLineErrorParser)
+    sub.required = True
+    for command in commands:
+        summary = (command.handler.__doc__ or "").strip().splitlines()[0]
+        child = sub.add_parser(command.name, help=summary, description=summary)
+        command.add_arguments(child)
+        child.set_defaults(handler=command.handler)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); return the exit code.
+
+    Usage errors and :class:`~riskdesign.errors.RiskDesignError` exit through
+    :class:`SystemExit` with code 2 after one line on stderr.
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        return args.handler(args)
+    except RiskDesignError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        raise SystemExit(USAGE_ERROR) from None

@@ -1,0 +1,332 @@
+r"""Steady-state gap covariance, gap standard deviations, effective resistance.
+
+Theorem 2 (label ``cor: main1``) gives the marginal variance of the gap
+:math:`y_i = \bar x_{i+1} - \bar x_i`.  Its matrix generalisation, the full
+steady-state covariance of the gap vector, is
+
+.. math::
+
+    \Sigma_y = g^2\, D\, Q\, \mathrm{diag}(0, v_2, \dots, v_n)\, Q^T D^T
+             = g^2\, D\, \varphi(L)\, D^T, \qquad
+    v_j = \varphi(\lambda_j) = \frac{\tau^3}{2\pi} f(\lambda_j\tau, \beta\tau),
+
+where :math:`D` is the :math:`(n-1)\times n` difference matrix
+(:math:`(Dx)_i = x_{i+1} - x_i`), :math:`v_j` is
+:func:`riskdesign.mode_variance` (Lemma 1; :math:`1/(2\lambda^2\beta)` at
+:math:`\tau = 0`) and the consensus mode is excluded (it does not move the
+gaps).  The modes are independent because the noise is white and
+:math:`Q` is orthogonal, so the off-diagonal entries follow from the same
+modal decomposition.  :math:`\sigma_i = \sqrt{(\Sigma_y)_{ii}}`.
+
+:math:`\varphi(L)` is computed by :func:`riskdesign.spectral.laplacian_function`
+whose Daleckii–Krein derivative is exact at repeated eigenvalues (the
+complete graph), so gradients with respect to the weights, :math:`\beta`,
+:math:`\tau` and :math:`g` are right everywhere inside S.
+
+If any mode leaves S, every entry of :math:`\Sigma_y` and every
+:math:`\sigma_i` is ``+inf`` (never NaN) and gradients are 0.  The same
+holds for traced (unchecked) weights of a disconnected graph, detected as
+:math:`\lambda_2 \le 10^{-12}\,\mathrm{tr}(L)/(n-1)`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._config import ensure_float64
+from ._validation import check_option, is_concrete
+from .errors import InvalidArgumentError
+from .graph import _laplacian_raw, as_weights
+from .kernel import DEFAULT_METHOD, METHODS, mode_variance
+from .parameters import check_platoon_parameters
+from .spectral import laplacian_function
+from .stability import max_stable_s1, stability_margin
+
+__all__ = ["gap_covariance", "sigma", "effective_resistance", "mode_report", "ModeReport"]
+
+
+# eigenvalues below this fraction of the mean non-zero eigenvalue count as
+# zero: the graph is disconnected (possible for traced, unchecked weights)
+_ZERO_EIGENVALUE_RTOL = 1e-12
+
+
+def _finite_mode_variance(lam, beta, tau, zero_tol, *, method):
+    """mode_variance with inf (and ~zero modes) replaced by 0: keeps the derivative rule finite."""
+    v = mode_variance(jnp.where(lam > zero_tol, lam, 1.0), beta, tau, method=method)
+    return jnp.where(jnp.isfinite(v) & (lam > zero_tol), v, 0.0)
+
+
+def _modal_matrix(w, beta, tau, method):
+    """phi(L) on the non-zero modes and the flag 'connected and every mode inside S'."""
+    lap = _laplacian_raw(w)
+    n = lap.shape[0]
+    zero_tol = jax.lax.stop_gradient(_ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
+    phi = functools.partial(_finite_mode_variance, method=method)
+    f_mat, lam = laplacian_function(phi, lap, beta, tau, zero_tol)
+    lam_rest = jax.lax.stop_gradient(lam[1:])
+    v = mode_variance(lam_rest, beta, tau, method=method)
+    return f_mat, jnp.all(jnp.isfinite(v)) & jnp.all(lam_rest > zero_tol)
+
+
+@functools.partial(jax.jit, static_argnames="method")
+def _gap_covariance_core(w, g, tau, beta, method):
+    f_mat, stable = _modal_matrix(w, beta, tau, method)
+    rows = f_mat[1:, :] - f_mat[:-1, :]
+    cov = g**2 * (rows[:, 1:] - rows[:, :-1])
+    return jnp.where(stable, cov, jnp.inf)
+
+
+@functools.partial(jax.jit, static_argnames="method")
+def _sigma_core(w, g, tau, beta, method):
+    f_mat, stable = _modal_matrix(w, beta, tau, method)
+    d = jnp.diagonal(f_mat)
+    var = g**2 * (d[1:] + d[:-1] - 2.0 * jnp.diagonal(f_mat, offset=1))
+    # the sqrt sees a positive dummy when unstable, so its gradient stays finite
+    return jnp.where(stable, jnp.sqrt(jnp.where(stable, var, 1.0)), jnp.inf)
+
+
+def _check_inputs(weights, g, tau, beta, method):
+    """Validate (eagerly) and convert; scalars only (use jax.vmap for batches)."""
+    check_option(method, "method", METHODS)
+    w = as_weights(weights)
+    p = check_platoon_parameters(g=g, tau=tau, beta=beta)
+    for name in ("g", "tau", "beta"):
+        if p[name].ndim != 0:
+            raise InvalidArgumentError(
+                f"{name}: expected a scalar, got shape {tuple(p[name].shape)} (use jax.vmap to batch)"
+            )
+    return w, p["g"], p["tau"], p["beta"]
+
+
+def gap_covariance(weights, *, g, tau, beta, method: str = DEFAULT_METHOD) -> jax.Array:
+    r"""Steady-state covariance :math:`\Sigma_y` of the n−1 gaps (Theorem 2, generalised).
+
+    Parameters
+    ----------
+    weights : array_like (n, n) or networkx.Graph
+        Communication weights, see :func:`riskdesign.graph.as_weights`.
+    g : float, keyword-only
+        Noise intensity, :math:`g \ne 0`.
+    tau : float, keyword-only
+        Delay :math:`\tau \ge 0` (``0`` = delay-free limit).
+    beta : float, keyword-only
+        Position gain :math:`\beta > 0`.
+    method : {"lyapunov", "quadrature", "rational"}, keyword-only
+        Method for f, see :func:`riskdesign.f`.
+
+    Returns
+    -------
+    jax.Array (n-1, n-1)
+        :math:`g^2 D\varphi(L)D^T`; all ``+inf`` if some
+        :math:`(\lambda_j\tau, \beta\tau) \notin S`.
+
+    Raises
+    ------
+    InvalidGraphError
+        If ``weights`` violates Assumption 1 (concrete input).
+    InvalidArgumentError
+        If ``g = 0``, ``tau < 0``, ``beta <= 0``, a parameter is not a
+        scalar, or ``method`` is unknown.
+
+    Examples
+    --------
+    >>> import riskdesign as rd
+    >>> from riskdesign import topologies
+    >>> cov = rd.gap_covariance(topologies.complete(3, 1.0), g=1.0, tau=0.0, beta=1.0)
+    >>> cov.round(6).tolist()   # 2/(2 (kn)^2 beta) on the diagonal
+    [[0.111111, -0.055556], [-0.055556, 0.111111]]
+
+    Notes
+    -----
+    Differentiable (``grad``/``jvp``/``vmap``/``jit``) in ``weights``,
+    ``g``, ``tau`` and ``beta``; derivatives are exact at repeated
+    eigenvalues (Daleckii–Krein, :mod:`riskdesign.spectral`).  The gradient
+    with respect to ``weights`` is that of the symmetrised matrix, so the
+    derivative with respect to one edge weight :math:`k_{ij}` (both entries
+    moving) is ``G[i, j] + G[j, i]``.
+    """
+    ensure_float64()
+    w, g, tau, beta = _check_inputs(weights, g, tau, beta, method)
+    return _gap_covariance_core(w, g, tau, beta, method)
+
+
+def sigma(weights, *, g, tau, beta, method: str = DEFAULT_METHOD) -> jax.Array:
+    r"""Standard deviations :math:`\sigma_i` of the gaps (Theorem 2, label ``cor: main1``).
+
+    Parameters
+    ----------
+    weights, g, tau, beta, method
+        As in :func:`gap_covariance`.
+
+    Returns
+    -------
+    jax.Array (n-1,)
+        :math:`\sigma_i = \sqrt{(\Sigma_y)_{ii}}`,
+        :math:`\sigma_i^2 = g^2\frac{\tau^3}{2\pi}\sum_{j\ge 2}
+        ((e_{i+1}-e_i)^Tq_j)^2 f(\lambda_j\tau, \beta\tau)`; all ``+inf``
+        if any mode is outside S.
+
+    Raises
+    ------
+    InvalidGraphError, InvalidArgumentError
+        As in :func:`gap_covariance`.
+
+    Examples
+    --------
+    >>> import riskdesign as rd
+    >>> from riskdesign import topologies
+    >>> n, tau = 10, 0.1
+    >>> w = topologies.complete(n, 1.111 / (n * tau))
+    >>> rd.sigma(w, g=1.0, tau=tau, beta=2.2).round(5).tolist()[:3]
+    [0.09003, 0.09003, 0.09003]
+    >>> rd.sigma(w * 2, g=1.0, tau=tau, beta=2.2).tolist()[:2]   # kn tau = 2.2 > pi/2
+    [inf, inf]
+
+    Notes
+    -----
+    Only the diagonal is formed (three diagonals of :math:`\varphi(L)`), so
+    this is cheaper than :func:`gap_covariance`.
+    """
+    ensure_float64()
+    w, g, tau, beta = _check_inputs(weights, g, tau, beta, method)
+    return _sigma_core(w, g, tau, beta, method)
+
+
+@jax.jit
+def _effective_resistance_core(w):
+    lap = _laplacian_raw(w)
+    n = lap.shape[0]
+    # L + J/n has the same non-zero eigenvalues as L and eigenvalue 1 on 1/sqrt(n)
+    chol = jax.scipy.linalg.cho_factor(lap + 1.0 / n)
+    inverse = jax.scipy.linalg.cho_solve(chol, jnp.eye(n))
+    return n * (jnp.trace(inverse) - 1.0)
+
+
+def effective_resistance(weights) -> jax.Array:
+    r"""Total effective resistance :math:`\Xi = n\sum_{j\ge 2}\lambda_j^{-1}` (label ``eq: graphr``).
+
+    Parameters
+    ----------
+    weights : array_like (n, n) or networkx.Graph
+        See :func:`riskdesign.graph.as_weights`.
+
+    Returns
+    -------
+    jax.Array
+        Scalar :math:`n\,\mathrm{tr}\big((L + J/n)^{-1}\big) - n`.
+
+    Raises
+    ------
+    InvalidGraphError
+        If ``weights`` violates Assumption 1.
+
+    Examples
+    --------
+    >>> import riskdesign as rd
+    >>> from riskdesign import topologies
+    >>> float(rd.effective_resistance(topologies.complete(4, 1.0)))   # n (n-1)/(kn)
+    3.0
+
+    Notes
+    -----
+    Computed by a Cholesky solve, not ``eigh``: differentiable everywhere
+    (including repeated eigenvalues) with gradient
+    :math:`\partial\Xi/\partial L = -n M^{-2}`, :math:`M = L + J/n`.
+    """
+    ensure_float64()
+    return _effective_resistance_core(as_weights(weights))
+
+
+@dataclasses.dataclass(frozen=True)
+class ModeReport:
+    r"""Per-mode diagnostics of a platoon (modes :math:`j = 2, \dots, n`).
+
+    Attributes
+    ----------
+    mode : numpy.ndarray of int
+        Mode numbers j (1-based, 2..n), eigenvalues ascending.
+    lam : numpy.ndarray
+        :math:`\lambda_j`.
+    s1, s2 : numpy.ndarray
+        :math:`(\lambda_j\tau, \beta\tau)`.
+    margin : numpy.ndarray
+        :func:`riskdesign.stability_margin` of each mode (> 0 inside S).
+    stable : numpy.ndarray of bool
+        Whether each mode is inside S.
+    unstable_modes : tuple of int
+        Mode numbers j outside S.
+    excess : tuple of float
+        For each unstable mode, by how much :math:`\lambda_j\tau` exceeds
+        the largest stable :math:`s_1` at this :math:`\beta\tau`
+        (``inf`` when no :math:`s_1` is stable, i.e. :math:`\beta\tau \ge 1`).
+    all_stable : bool
+    """
+
+    mode: np.ndarray
+    lam: np.ndarray
+    s1: np.ndarray
+    s2: np.ndarray
+    margin: np.ndarray
+    stable: np.ndarray
+    unstable_modes: tuple
+    excess: tuple
+    all_stable: bool
+
+
+def mode_report(weights, *, tau, beta) -> ModeReport:
+    r"""Diagnose which Laplacian modes are inside the stability region S.
+
+    Parameters
+    ----------
+    weights : array_like (n, n) or networkx.Graph
+        Concrete weights (not traced).
+    tau, beta : float, keyword-only
+        Delay and gain.
+
+    Returns
+    -------
+    ModeReport
+
+    Raises
+    ------
+    InvalidGraphError, InvalidArgumentError
+        As in :func:`gap_covariance`; also if called on traced input.
+
+    Examples
+    --------
+    >>> from riskdesign import topologies
+    >>> from riskdesign.covariance import mode_report
+    >>> r = mode_report(topologies.path(4, 10.0), tau=0.1, beta=1.0)
+    >>> r.unstable_modes, [round(e, 4) for e in r.excess]
+    ((3, 4), [0.4989, 1.9131])
+
+    Notes
+    -----
+    Theorem 1: mode j is stable iff :math:`(\lambda_j\tau,\beta\tau)\in S`.
+    At :math:`\tau = 0` every mode with :math:`\lambda_j > 0` is stable.
+    """
+    ensure_float64()
+    w = as_weights(weights)
+    p = check_platoon_parameters(tau=tau, beta=beta)
+    if not (is_concrete(w) and is_concrete(p["tau"]) and is_concrete(p["beta"])):
+        raise InvalidArgumentError("weights: expected concrete arrays for mode_report, got tracers")
+    tau, beta = float(p["tau"]), float(p["beta"])
+    lam = np.linalg.eigvalsh(np.asarray(_laplacian_raw(w)))[1:]
+    s1, s2 = lam * tau, np.full_like(lam, beta * tau)
+    if tau == 0.0:
+        margin = np.full_like(lam, np.inf)
+    else:
+        margin = np.asarray(stability_margin(s1, s2))
+    stable = margin > 0
+    limit = float(max_stable_s1(beta * tau)) if beta * tau < 1 else -np.inf
+    excess = tuple(float(x - limit) if limit > 0 else float("inf") for x in s1[~stable])
+    return ModeReport(
+        mode=np.arange(2, lam.size + 2), lam=lam, s1=s1, s2=s2, margin=margin, stable=stable,
+        unstable_modes=tuple(int(j) for j in np.arange(2, lam.size + 2)[~stable]),
+        excess=excess, all_stable=bool(np.all(stable)),
+    )

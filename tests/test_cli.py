@@ -1,0 +1,169 @@
+"""Tests of the command line (riskdesign.cli), run in-process through main()."""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import riskdesign as rd
+from riskdesign import cli
+from riskdesign.kernel import METHODS
+
+
+def run(capsys, *argv):
+    """main(argv) -> (exit code, stdout, stderr); SystemExit is turned into its code."""
+    try:
+        code = cli.main(list(argv))
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_f_inside(capsys):
+    code, out, err = run(capsys, "f", "1.111", "0.22")
+    assert code == 0 and err == ""
+    assert out.splitlines() == ["f(1.111, 0.22) = 25.4608064803  (method: lyapunov)", "in S: yes"]
+
+
+def test_f_value_matches_library(capsys):
+    _, out, _ = run(capsys, "f", "0.7", "0.3", "--method", "quadrature")
+    printed = float(out.split("=")[1].split()[0])
+    assert printed == pytest.approx(float(rd.f(0.7, 0.3)), rel=1e-11)
+    assert "(method: quadrature)" in out
+
+
+@pytest.mark.parametrize("point", [("1.6", "0.2"), ("-0.5", "0.2"), ("0.5", "1.5")])
+def test_f_outside(capsys, point):
+    code, out, _ = run(capsys, "f", *point)
+    assert code == 0
+    assert "= inf" in out and "in S: no" in out
+
+
+def test_stability_inside(capsys):
+    code, out, err = run(capsys, "stability", "1", "0.5")
+    assert code == 0 and err == ""
+    lines = out.splitlines()
+    assert lines[0] == "point: s1 = 1, s2 = 0.5  (tau = 1, lam = s1, beta = s2)"
+    assert lines[1] == "in S: yes"
+    margin = float(lines[2].split(":")[1].split()[0])
+    assert margin == pytest.approx(float(rd.stability_margin(1.0, 0.5)), rel=1e-11)
+    roots = rd.rightmost_roots(1.0, 0.5, 1.0, k=6)
+    assert f"({len(roots)} shown)" in lines[3]
+    assert len(lines) == 4 + len(roots) + 1
+    assert lines[4].strip() == "-0.0312201985 + 1.1178829261i"
+    assert lines[-1] == "roots: all have Re < 0"
+
+
+def test_stability_outside_with_k(capsys):
+    code, out, _ = run(capsys, "stability", "1.2", "0.5", "--k", "3")
+    assert code == 0
+    assert "in S: no" in out and "(3 shown)" in out and "roots: some have Re >= 0" in out
+    assert "stability margin: -0.1288" in out
+
+
+def test_printed_roots_parse_back(capsys):
+    _, out, _ = run(capsys, "stability", "0.4", "0.7", "--k", "2")
+    lines = [line for line in out.splitlines() if line.endswith("i") and line.startswith("  ")]
+    parsed = [complex(line.replace(" ", "").replace("i", "j")) for line in lines]
+    np.testing.assert_allclose(parsed, rd.rightmost_roots(0.4, 0.7, 1.0, k=2), atol=1e-9)
+
+
+def test_version(capsys):
+    code, out, _ = run(capsys, "--version")
+    assert code == 0 and out.strip() == f"riskdesign {rd.__version__}"
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["f", "--help"], ["stability", "--help"], ["-h"]])
+def test_help_every_command(capsys, argv):
+    code, out, _ = run(capsys, *argv)
+    assert code == 0 and out.startswith("usage: riskdesign")
+
+
+def test_help_texts_describe_arguments(capsys):
+    _, out, _ = run(capsys, "--help")
+    assert "f " in out and "stability" in out
+    _, out, _ = run(capsys, "f", "--help")
+    assert "S1" in out and "S2" in out and "--method" in out
+    assert all(method in out for method in METHODS)  # help lists every method of riskdesign.f
+    _, out, _ = run(capsys, "stability", "--help")
+    assert "--k" in out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["f", "abc", "0.2"], "riskdesign: error: S1: expected a real number, got 'abc'"),
+        (["f", "0.2", "x"], "riskdesign: error: S2: expected a real number, got 'x'"),
+        (["f", "1", "nan"], "riskdesign: error: S2: expected a finite real number, got 'nan'"),
+        (["f", "1", "0.2", "--method", "foo"],
+         "riskdesign: error: method: expected one of ['lyapunov', 'quadrature', 'rational'], got 'foo'"),
+        (["stability", "1", "0.5", "--k", "0"], "riskdesign: error: --k: expected an integer >= 1, got '0'"),
+        (["stability", "1", "0.5", "--k", "2.5"], "riskdesign: error: --k: expected an integer >= 1, got '2.5'"),
+        (["stability", "-1", "0.5"], "riskdesign: error: S1: expected a value > 0, got -1.0"),
+        (["stability", "1", "0"], "riskdesign: error: S2: expected a value > 0, got 0.0"),
+        (["stability", "1", "inf"], "riskdesign: error: S2: expected a finite real number, got 'inf'"),
+    ],
+)
+def test_bad_values_one_line_exit_2(capsys, argv, message):
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    assert err.splitlines() == [message]
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        ([], "the following arguments are required: COMMAND"),
+        (["f", "1"], "the following arguments are required: S2"),
+        (["bogus"], "invalid choice: 'bogus'"),
+        (["f", "1", "2", "--nope"], "unrecognized arguments: --nope"),
+    ],
+)
+def test_usage_errors_one_line_exit_2(capsys, argv, fragment):
+    code, _, err = run(capsys, *argv)
+    assert code == 2
+    assert len(err.splitlines()) == 1
+    assert err.startswith("riskdesign: error: ") and fragment in err
+
+
+def test_command_registry_is_extensible(capsys):
+    def add(parser):
+        parser.add_argument("name")
+
+    def hello(args):
+        """Say hello."""
+        print(f"hello {args.name}")
+        return 0
+
+    parser = cli.build_parser([*cli.COMMANDS, cli.Command("hello", add, hello)])
+    args = parser.parse_args(["hello", "world"])
+    assert args.handler(args) == 0
+    assert capsys.readouterr().out == "hello world\n"
+    assert "Say hello." in parser.format_help()
+
+
+def test_parse_helpers():
+    assert cli.parse_real(" 1e-3 ", "X") == 1e-3
+    assert cli.parse_count("7", "--k") == 7
+    with pytest.raises(rd.InvalidTypeError, match=r"X: expected a real number, got '1,5'"):
+        cli.parse_real("1,5", "X")
+    with pytest.raises(rd.InvalidArgumentError, match=r"--k: expected an integer >= 1, got '-2'"):
+        cli.parse_count("-2", "--k")
+    assert isinstance(cli.build_parser(), argparse.ArgumentParser)
+
+
+@pytest.mark.skipif(shutil.which("riskdesign") is None, reason="riskdesign console script not installed")
+def test_installed_entry_point_subprocess():
+    ok = subprocess.run(["riskdesign", "f", "1.111", "0.22"], capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.startswith("f(1.111, 0.22) = 25.4608")
+    bad = subprocess.run([sys.executable, "-m", "riskdesign", "f", "abc", "1"], capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2
+    assert bad.stderr.strip() == "riskdesign: error: S1: expected a real number, got 'abc'"
