@@ -32,7 +32,7 @@ _EXPORTS = {
     "collision_probability": "risk", "detachment_probability": "risk",
     "JointProbability": "joint", "JointRisk": "joint", "RiskBounds": "joint", "joint_risk": "joint",  # joint risks
     "intersection_box": "joint", "union_box": "joint", "joint_risk_bounds": "joint", "joint_probability": "joint",
-    "optimize": "design", "DesignResult": "design", "design_objective": "design", "frontier": "frontier", "FrontierResult": "frontier", "run_experiment": "runner", "load_config": "config",  # design + experiments
+    "optimize": "design", "DesignResult": "design", "design_objective": "design", "frontier": "pareto", "FrontierResult": "pareto", "pareto_mask": "pareto", "run_experiment": "runner", "load_config": "config",  # design + experiments
     # kernel layer
     "f": "kernel",
     "mode_variance": "kernel",

@@ -138,9 +138,37 @@ def _run_stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    from .runner import add_run_arguments
+
+    add_run_arguments(parser)
+
+
+def _run_run(args: argparse.Namespace) -> int:
+    """Run a config-driven experiment: riskdesign run CONFIG --out DIR."""
+    from .runner import run_command
+
+    return run_command(args)
+
+
+def _add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
+    from .reproduce import add_reproduce_arguments
+
+    add_reproduce_arguments(parser)
+
+
+def _run_reproduce(args: argparse.Namespace) -> int:
+    """Reproduce every figure and claim of the paper into DIR/REPORT.md."""
+    from .reproduce import reproduce_command
+
+    return reproduce_command(args)
+
+
 COMMANDS: list[Command] = [
     Command("f", _add_f_arguments, _run_f),
     Command("stability", _add_stability_arguments, _run_stability),
+    Command("run", _add_run_arguments, _run_run),
+    Command("reproduce", _add_reproduce_arguments, _run_reproduce),
 ]
 
 

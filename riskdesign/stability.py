@@ -43,10 +43,12 @@ _NEWTON_STEPS = 8
 
 def _newton(residual, derivative, target, a0, lo, hi):
     """Clamped Newton iterations for ``residual(a) = target`` on ``(lo, hi)``."""
-    a = a0
-    for _ in range(_NEWTON_STEPS):
-        a = jnp.clip(a - (residual(a) - target) / derivative(a), lo, hi)
-    return a
+    # a rolled loop: keeps compiled programs that call this (the optimizer
+    # step) small; the trip count is fixed, so it is jit/vmap safe
+    def step(_, a):
+        return jnp.clip(a - (residual(a) - target) / derivative(a), lo, hi)
+
+    return jax.lax.fori_loop(0, _NEWTON_STEPS, step, a0)
 
 
 def _residual_s1(a):

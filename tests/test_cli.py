@@ -79,7 +79,10 @@ def test_version(capsys):
     assert code == 0 and out.strip() == f"riskdesign {rd.__version__}"
 
 
-@pytest.mark.parametrize("argv", [["--help"], ["f", "--help"], ["stability", "--help"], ["-h"]])
+@pytest.mark.parametrize(
+    "argv",
+    [["--help"], ["f", "--help"], ["stability", "--help"], ["run", "--help"], ["reproduce", "--help"], ["-h"]],
+)
 def test_help_every_command(capsys, argv):
     code, out, _ = run(capsys, *argv)
     assert code == 0 and out.startswith("usage: riskdesign")
@@ -167,3 +170,21 @@ def test_installed_entry_point_subprocess():
     bad = subprocess.run([sys.executable, "-m", "riskdesign", "f", "abc", "1"], capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2
     assert bad.stderr.strip() == "riskdesign: error: S1: expected a real number, got 'abc'"
+
+
+@pytest.mark.parametrize(
+    ("config_text", "message"),
+    [
+        (None, "riskdesign: error: config: expected an existing YAML file, got"),
+        ("experiment: optimize\nplatoon: {n: 10}\nbogus: 1\n", "riskdesign: error: bogus: unknown key"),
+        ("experiment: optimize\ndesign: {objective: maxx}\n", "riskdesign: error: platoon: required section is missing"),
+    ],
+)
+def test_run_bad_config_one_line_exit_2(capsys, tmp_path, config_text, message):
+    path = tmp_path / "config.yaml"
+    if config_text is not None:
+        path.write_text(config_text)
+    code, out, err = run(capsys, "run", str(path), "--out", str(tmp_path / "out"))
+    assert code == 2 and out == ""
+    assert len(err.splitlines()) == 1 and err.startswith(message)
+    assert not (tmp_path / "out").exists()  # nothing was started

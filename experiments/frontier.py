@@ -1,0 +1,50 @@
+"""Experiment kind ``frontier``: risk–connectivity Pareto set with the Theorem 6/7 bounds."""
+
+from __future__ import annotations
+
+import numpy as np
+
+import riskdesign as rd
+from experiments.optimize import design_options
+from riskdesign.runner import build_graph, write_csv, write_json
+
+__all__ = ["run", "bounds"]
+
+
+def bounds(config, beta):
+    """(Theorem 6 Ξ lower bound, Theorem 7 constant C with risk ≥ C/√Ξ or None)."""
+    p, r = config["platoon"], config["risk"]
+    if p["tau"] <= 0:
+        return None, None
+    xi_bound = float(rd.xi_lower_bound(p["n"], p["tau"], beta)) if beta * p["tau"] < 1 else None
+    constant = None
+    if r["c"] is not None and r["eps_collision"] is not None:
+        constant = float(rd.tradeoff_bound(n=p["n"], g=p["g"], tau=p["tau"], d=p["d"], c=r["c"],
+                                           eps=r["eps_collision"]).value)
+    return xi_bound, constant
+
+
+def run(config, out_dir, *, quiet=False) -> dict:
+    """Sweep ``frontier.sweep`` over ``frontier.values``; resumable in ``out_dir/points``."""
+    from riskdesign import plotting
+
+    start = build_graph(config)
+    opts = design_options(config, start)
+    opts.pop("mu"), opts.pop("xi_max")
+    front = rd.frontier(start, sweep=config["frontier"]["sweep"], values=config["frontier"]["values"],
+                        out_dir=out_dir, quiet=quiet, **opts)
+    write_json(out_dir / "frontier.json", front.to_dict())
+    rows = [(v, x, r, bool(pa), dz.beta, float(dz.sigma.max())) for v, x, r, pa, dz in
+            zip(front.values, front.xi, front.max_risk, front.pareto, front.designs)]
+    write_csv(out_dir / "frontier.csv", [config["frontier"]["sweep"], "xi", f"max_{front.risk_name}",
+                                         "pareto", "beta", "max_sigma"], rows)
+    xi_bound, constant = bounds(config, front.designs[0].beta)
+    if config["output"]["figures"]:
+        ax = plotting.plot_frontier(front, xi_bound=xi_bound, tradeoff=constant)
+        plotting.save_figure(ax, out_dir / "frontier.png")
+    summary = {"experiment": "frontier", "points": int(front.xi.size), "pareto_points": int(front.pareto.sum()),
+               "computed": front.computed, "resumed": front.resumed,
+               "min_xi": float(front.xi.min()), "min_max_risk": float(front.max_risk.min()),
+               "theorem6_xi_bound": xi_bound, "theorem7_constant": constant}
+    write_json(out_dir / "results.json", summary)
+    return summary

@@ -1,0 +1,231 @@
+r"""Experiment kind ``simulate``: Monte Carlo of Example 1 (Section IX).
+
+Three parts, each written to the output directory:
+
+``fig: simulation1``
+    the gap between vehicles 6 and 5 over [0, 100] s for tau = 0 and
+    tau = 0.07 at several common gains r, one path per panel, starting from
+    the gap 0.6, with the stationary mean d and the band
+    :math:`d \pm \sqrt2\,\kappa_\varepsilon\sigma_5` (probability 1 - 2 eps)
+    from Theorem 2 (:func:`figure_simulation1`).
+``validation``
+    empirical sigma_i (batch-means 99 % intervals) against Theorem 2 and the
+    exact discrete-time covariance for several configurations
+    (:func:`validation_table`).
+``dt order``
+    the time-step bias max_i |sigma_i(dt)/sigma_i - 1| of the exact discrete
+    covariance as dt -> 0 with its fitted order, and one simulation at a
+    coarse dt that resolves the bias (:func:`dt_convergence`).
+
+Configuration (``riskdesign run configs/simulate_example1.yaml --out DIR``):
+the shared ``platoon`` (n, g, tau, d, beta), ``risk`` (``eps_collision``
+sets the band), ``graph`` (a seeded ``random`` graph, seeded by the top-level
+``seed``; its links get the common gain r) sections, and the section
+``simulation`` of :data:`SECTIONS` (gains, horizons, steps, sizes).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+import riskdesign as rd
+from experiments.paper import Record, fmt, new_figure
+from riskdesign.config import Field
+from riskdesign.runner import build_graph
+
+__all__ = ["run", "SECTIONS", "settings", "example1_weights", "figure_simulation1", "validation_table", "dt_convergence"]
+
+F = Field
+_POS = dict(low=0.0, low_open=True)
+#: the ``simulation`` section of the config schema (riskdesign.config looks it up here)
+SIMULATION = {
+    "r_tau0": F("list", default=[1.0, 1.9, 5.0], item=F("float", **_POS)),
+    "r_delay": F("list", default=[1.0, 1.74, 1.84], item=F("float", **_POS)),
+    "t_figure": F("float", default=100.0, **_POS),
+    "dt_figure": F("float", default=0.001, **_POS),
+    "n_paths": F("int", default=256, low=2),
+    "t_end": F("float", default=400.0, **_POS),
+    "burn_in": F("float", default=20.0, low=0.0),
+    "dt": F("float", default=0.01, **_POS),
+    "dt_list": F("list", default=[0.035, 0.0175, 0.00875, 0.004375, 0.0021875, 0.00109375], item=F("float", **_POS)),
+    "coarse_dt": F("float", default=0.035, **_POS),
+    "validation": F("bool", default=True),
+}
+SECTIONS = {"simulation": (SIMULATION, False)}
+
+DEFAULTS = dict(n=10, graph_p=0.7, graph_seed=0, d=1.0, beta=1 / 3, g=2.0, eps=0.01,
+                r_tau0=[1.0, 1.9, 5.0], r_delay=[1.0, 1.74, 1.84], tau=0.07,
+                t_figure=100.0, dt_figure=0.001, seed=0, unit_graph=None,
+                validation=dict(n_paths=256, t_end=400.0, burn_in=20.0, dt=0.01),
+                dt_list=[0.035, 0.0175, 0.00875, 0.004375, 0.0021875, 0.00109375], coarse_dt=0.035, run_validation=True)
+
+
+def example1_weights(r, *, n=10, p=0.7, seed=0, unit=None):
+    """Equal gains r on a seeded random connected graph (Assumption 1), or on ``unit``'s links."""
+    if unit is None:
+        unit = np.asarray(rd.topologies.random_connected(n, p=p, seed=seed))
+    return (np.asarray(unit) > 0).astype(float) * r
+
+
+def settings(config: dict) -> dict:
+    """Flat experiment settings from a validated config (runner schema)."""
+    cfg = dict(DEFAULTS)
+    plat, sim = config["platoon"], config.get("simulation", {})
+    cfg.update(n=plat["n"], g=plat["g"], tau=plat["tau"], d=plat["d"], beta=plat["beta"], seed=config["seed"])
+    if config.get("risk", {}).get("eps_collision") is not None:
+        cfg["eps"] = config["risk"]["eps_collision"]
+    if "graph" in config:
+        cfg["unit_graph"] = build_graph(config)
+    for key in ("r_tau0", "r_delay", "t_figure", "dt_figure", "dt_list", "coarse_dt"):
+        cfg[key] = sim.get(key, cfg[key])
+    cfg["validation"] = {k: sim.get(k, cfg["validation"][k]) for k in ("n_paths", "t_end", "burn_in", "dt")}
+    cfg["run_validation"] = sim.get("validation", True)
+    return cfg
+
+
+def _ex1(cfg, r):
+    return example1_weights(r, n=cfg["n"], p=cfg["graph_p"], seed=cfg["graph_seed"], unit=cfg["unit_graph"])
+
+
+def figure_simulation1(cfg, out_path=None):
+    """Draw ``fig: simulation1`` (2 rows: tau = 0 and tau; columns: gains r).
+
+    Returns the figure and, per panel, (tau, r, sigma_5, empirical sd of the
+    path after 20 s).
+    """
+    n, d = cfg["n"], cfg["d"]
+    kappa = float(rd.kappa(cfg["eps"]))
+    x0 = d * np.arange(1, n + 1)
+    x0[5] -= 0.4  # vehicles 6 and 5 start 0.6 apart (the figure's caption)
+    cols = max(len(cfg["r_tau0"]), len(cfg["r_delay"]))
+    fig, axes = new_figure(ncols=cols, nrows=2, width=4.2, height=3.0)
+    rows = []
+    for row, (tau, gains) in enumerate([(0.0, cfg["r_tau0"]), (cfg["tau"], cfg["r_delay"])]):
+        for col, r in enumerate(gains):
+            w = _ex1(cfg, r)
+            sig = float(np.asarray(rd.sigma(w, g=cfg["g"], tau=tau, beta=cfg["beta"]))[4])
+            res = rd.simulate(w, g=cfg["g"], tau=tau, beta=cfg["beta"], d=d, t_end=cfg["t_figure"],
+                              dt=cfg["dt_figure"], n_paths=1, seed=cfg["seed"] + 10 * row + col,
+                              save_every=20, x0=x0)
+            y = res.gaps[0, :, 4]
+            ax = axes[row, col]
+            ax.plot(res.times, y, lw=0.5, color="tab:blue")
+            band = np.sqrt(2) * kappa * sig
+            ax.axhline(d, color="k", lw=0.8)
+            ax.axhspan(d - band, d + band, color="tab:orange", alpha=0.25)
+            ax.axhline(0.0, color="tab:red", lw=0.6, ls="--")
+            ax.axhline(2 * d, color="tab:red", lw=0.6, ls=":")
+            ax.set(title=f"tau = {tau:g}, r = {r:g}: sigma_5 = {fmt(sig, 3)}", xlabel="t [s]",
+                   ylabel=r"$x^{(6)}-x^{(5)}$", ylim=(-1.5, 3.5))
+            rows.append((tau, r, sig, float(np.std(y[res.times > 20]))))
+        for col in range(len(gains), cols):
+            axes[row, col].axis("off")
+    fig.tight_layout()
+    if out_path is not None:
+        fig.savefig(out_path, dpi=110)
+    return fig, rows
+
+
+def _validation_configs(cfg):
+    ex1 = lambda r: _ex1(cfg, r)  # noqa: E731
+    complete = 1.5 * (np.ones((cfg["n"], cfg["n"])) - np.eye(cfg["n"]))
+    path = np.asarray(rd.topologies.path(cfg["n"], 4.0))
+    g, beta, tau, dt = cfg["g"], cfg["beta"], cfg["tau"], cfg["validation"]["dt"]
+    return {
+        "tau = 0, Example 1, r = 1.9": (ex1(1.9), g, 0.0, beta, dt),
+        f"tau = {tau}, Example 1, r = 1.74": (ex1(1.74), g, tau, beta, dt),
+        f"tau = {tau}, near boundary, r = 2.25 (dt/2)": (ex1(2.25), g, tau, beta, dt / 2),
+        f"tau = {tau}, complete k = 1.5": (complete, g, tau, beta, dt),
+        f"tau = {tau}, path k = 4, beta = 1, g = 1": (path, 1.0, tau, 1.0, dt),
+    }
+
+
+def validation_table(cfg):
+    """Rows: config, dt, max |emp/theory - 1|, max |emp/discrete - 1|, CI coverage counts, seconds."""
+    v = cfg["validation"]
+    rows = []
+    for seed, (name, (w, g, tau, beta, dt)) in enumerate(_validation_configs(cfg).items()):
+        theory = np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta))
+        disc = rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=dt)
+        t0 = time.perf_counter()
+        res = rd.simulate(w, g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=dt,
+                          n_paths=v["n_paths"], seed=cfg["seed"] + seed, burn_in=v["burn_in"],
+                          c=1.0 / (1 - 1.6 * float(np.median(disc))))
+        took = time.perf_counter() - t0
+        est = rd.empirical_sigma(res, level=0.99)
+        frac = rd.empirical_fraction(res, event="collision", level=0.99)
+        p_gauss = __import__("scipy.stats").stats.norm.cdf((cfg["d"] / res.params["c"] - cfg["d"]) / disc)
+        rows.append(dict(
+            config=name, dt=dt, sigma_range=(float(theory.min()), float(theory.max())),
+            rel_err_theory=float(np.max(np.abs(est.estimate / theory - 1))),
+            rel_err_discrete=float(np.max(np.abs(est.estimate / disc - 1))),
+            bias_discrete=float(np.max(np.abs(disc / theory - 1))),
+            ci_halfwidth=float(np.max((est.upper - est.lower) / 2 / est.estimate)),
+            in_ci_theory=int(np.sum((est.lower <= theory) & (theory <= est.upper))),
+            in_ci_discrete=int(np.sum((est.lower <= disc) & (disc <= est.upper))),
+            frac_in_ci=int(np.sum((frac.lower <= p_gauss) & (p_gauss <= frac.upper))),
+            p_collision=(float(p_gauss.min()), float(p_gauss.max())),
+            gaps=len(theory), seconds=took))
+    return rows
+
+
+def dt_convergence(cfg):
+    """Exact time-step bias of sigma_i over ``dt_list`` and its fitted order.
+
+    Also one simulation at the coarse ``simulate_dt`` (m = 2 steps of delay)
+    where the bias is several percent, compared with both theories.
+    """
+    w = _ex1(cfg, 1.74)
+    simulate_dt = cfg["coarse_dt"]
+    g, tau, beta = cfg["g"], cfg["tau"], cfg["beta"]
+    theory = np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta))
+    dts = np.asarray(cfg["dt_list"])
+    bias = np.array([np.max(np.abs(rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=h) / theory - 1))
+                     for h in dts])
+    local = np.log(bias[:-1] / bias[1:]) / np.log(dts[:-1] / dts[1:])
+    # the asymptotic order: fit on the three finest steps (the coarsest are pre-asymptotic)
+    order = float(np.polyfit(np.log(dts[-3:]), np.log(bias[-3:]), 1)[0])
+    disc = rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=simulate_dt)
+    v = cfg["validation"]
+    res = rd.simulate(w, g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=simulate_dt,
+                      n_paths=v["n_paths"], seed=cfg["seed"] + 99, burn_in=v["burn_in"])
+    est = rd.empirical_sigma(res, level=0.99)
+    coarse = dict(dt=simulate_dt, bias=float(np.max(np.abs(disc / theory - 1))),
+                  rel_err_discrete=float(np.max(np.abs(est.estimate / disc - 1))),
+                  rel_err_theory=float(np.max(np.abs(est.estimate / theory - 1))),
+                  in_ci_discrete=int(np.sum((est.lower <= disc) & (disc <= est.upper))),
+                  in_ci_theory=int(np.sum((est.lower <= theory) & (theory <= est.upper))))
+    return dict(dt=dts.tolist(), bias=bias.tolist(), local_orders=local.tolist(), order=order, coarse=coarse)
+
+
+def run(config: dict, out_dir, *, quiet: bool = False) -> dict:
+    """Run the ``simulate`` experiment on a validated config; write figure, tables and claims to ``out_dir``."""
+    cfg = settings(config)
+    rec = Record(out_dir, "simulate")
+    fig, panels = figure_simulation1(cfg)
+    rec.figure(fig, "simulation1", "fig: simulation1",
+               "Gap between vehicles 6 and 5 (one Euler-Maruyama path, dt = "
+               f"{cfg['dt_figure']}) from the initial 0.6; band d ± √2 κ_ε σ_5 (ε = {cfg['eps']}).")
+    rec.data["figure_panels"] = panels
+    if cfg["run_validation"]:
+        rows = validation_table(cfg)
+        rec.data["validation"] = rows
+        for row in rows:
+            ok = row["in_ci_discrete"] == row["gaps"] and row["rel_err_discrete"] < 0.02
+            rec.claim(f"sim-sigma {row['config']}", "Theorem 2: y_i ~ N(d, sigma_i^2)",
+                      f"max rel. err. {fmt(row['rel_err_theory'], 3)} (theory), {fmt(row['rel_err_discrete'], 3)} "
+                      f"(exact discrete); {row['in_ci_discrete']}/{row['gaps']} in 99% CI",
+                      "Euler-Maruyama Monte Carlo, CI over independent paths", ok)
+    conv = dt_convergence(cfg)
+    rec.data["dt_convergence"] = conv
+    rec.claim("sim-dt-order", "Euler-Maruyama converges (weakly) at order 1",
+              f"fitted order {fmt(conv['order'], 3)} (successive: {', '.join(fmt(o, 3) for o in conv['local_orders'])})",
+              "exact discrete Lyapunov covariance vs Theorem 2 (fit on the 3 finest dt)",
+              0.8 < conv["order"] < 1.2)
+    summary = rec.write()
+    if not quiet:
+        for c in summary["claims"]:
+            print(f"{c['status']:>11}  {c['claim_id']}: {c['computed']}")
+    return summary

@@ -1,0 +1,203 @@
+r"""Risk–connectivity frontier: a warm-started sweep of :func:`riskdesign.optimize`.
+
+Sweeping the connectivity weight :math:`\mu` (objective ``+ μ Ξ``) or the
+budget :math:`\Xi_{max}` traces designs trading the total effective
+resistance :math:`\Xi` (``eq: graphr``) against the maximum risk.  Each
+point is warm-started from the previous one, written to ``out_dir`` as soon
+as it finishes (one JSON file per point, atomic rename), and skipped when the
+same sweep is run again (resume after an interruption).  The Pareto set is
+the non-dominated subset in (Ξ, max risk), both minimised.  Theorems 6
+(:func:`riskdesign.limits.xi_lower_bound`) and 7
+(:func:`riskdesign.limits.tradeoff_bound`) bound it from below.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import pathlib
+from typing import Callable
+
+import numpy as np
+
+from ._config import ensure_float64
+from ._validation import check_option
+from .design import DesignResult, _atomic_write_text, _jsonable, optimize
+from .errors import InvalidArgumentError
+
+__all__ = ["frontier", "FrontierResult", "pareto_mask"]
+
+SWEEPS = ("mu", "xi_max")
+
+
+def pareto_mask(xi, risk) -> np.ndarray:
+    """Boolean mask of the points not dominated in (Ξ, risk), both minimised.
+
+    Examples
+    --------
+    >>> from riskdesign.pareto import pareto_mask
+    >>> pareto_mask([1.0, 2.0, 3.0], [3.0, 1.0, 2.0]).tolist()
+    [True, True, False]
+    """
+    xi, risk = np.asarray(xi, float), np.asarray(risk, float)
+    keep = np.ones(xi.size, dtype=bool)
+    for i in range(xi.size):
+        dominated = (xi <= xi[i]) & (risk <= risk[i]) & ((xi < xi[i]) | (risk < risk[i]))
+        keep[i] = not dominated.any()
+    return keep
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class FrontierResult:
+    """Points of a frontier sweep (in sweep order) and their Pareto subset.
+
+    Attributes
+    ----------
+    sweep : str
+        ``"mu"`` or ``"xi_max"``.
+    values : ndarray
+        Swept values.
+    xi, max_risk : ndarray
+        Ξ and the maximum risk (collision risk if its parameters were given,
+        else max σ) of each point.
+    sigma : ndarray (points, n-1)
+        σ of each point.
+    designs : list of DesignResult
+    pareto : ndarray of bool
+        Non-dominated points.
+    risk_name : str
+        ``"collision"`` or ``"sigma"``.
+    computed, resumed : int
+        Points computed in this call and points read back from disk.
+    """
+
+    sweep: str
+    values: np.ndarray
+    xi: np.ndarray
+    max_risk: np.ndarray
+    sigma: np.ndarray
+    designs: list
+    pareto: np.ndarray
+    risk_name: str
+    computed: int
+    resumed: int
+
+    def to_dict(self) -> dict:
+        return _jsonable({"sweep": self.sweep, "values": self.values, "xi": self.xi,
+                          "max_risk": self.max_risk, "sigma": self.sigma, "pareto": self.pareto,
+                          "risk_name": self.risk_name, "computed": self.computed, "resumed": self.resumed,
+                          "beta": [d.beta for d in self.designs]})
+
+
+def _key(sweep, value, settings) -> str:
+    """Fingerprint of one point (sweep, value and every other setting)."""
+    text = json.dumps(_jsonable({"sweep": sweep, "value": value, **settings}), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _point_path(out_dir, index) -> pathlib.Path:
+    return pathlib.Path(out_dir) / "points" / f"point_{index:04d}.json"
+
+
+def _load_point(path, key):
+    """The stored design if ``path`` holds this exact point, else None."""
+    if not path.is_file():
+        return None
+    with open(path) as fh:
+        data = json.load(fh)
+    if data.get("key") != key:
+        return None
+    return DesignResult.from_dict(data["design"])
+
+
+def _max_risk(design: DesignResult):
+    if design.collision_risk is not None:
+        return float(np.max(design.collision_risk)), "collision"
+    return float(np.max(design.sigma)), "sigma"
+
+
+def frontier(weights0, *, g, tau, d, beta0, values, sweep="mu", out_dir=None,
+             callback: Callable | None = None, quiet=False, **options) -> FrontierResult:
+    r"""Sweep μ or Ξ_max with warm starts; return the (Ξ, max risk) Pareto set.
+
+    Parameters
+    ----------
+    weights0 : array_like (n, n) or networkx.Graph
+        Start of the first point.
+    g, tau, d, beta0 : float
+        Platoon parameters (see :func:`riskdesign.optimize`).
+    values : sequence of float
+        Grid of μ (``sweep="mu"``) or Ξ_max (``sweep="xi_max"``), in sweep order.
+    sweep : {"mu", "xi_max"}
+    out_dir : path, optional
+        Directory for ``points/point_XXXX.json`` (written atomically as each
+        point finishes); finished points with the same settings are skipped.
+    callback : callable, optional
+        ``callback(index, design)`` after each point is written.
+    quiet : bool
+        Hide progress bars.
+    **options
+        Passed to :func:`riskdesign.optimize` (objective, risk parameters, …).
+
+    Returns
+    -------
+    FrontierResult
+
+    Raises
+    ------
+    InvalidArgumentError
+        Bad sweep name, empty or negative grid, or a sweep key in ``options``.
+
+    Examples
+    --------
+    >>> import numpy as np, riskdesign as rd
+    >>> w0 = np.ones((3, 3)) - np.eye(3)
+    >>> fr = rd.frontier(w0, g=1.0, tau=0.1, d=1.0, beta0=2.0, values=[0.0, 1e-3],
+    ...                  max_steps=25, quiet=True)
+    >>> fr.xi.shape, bool(fr.pareto.any())
+    ((2,), True)
+
+    Notes
+    -----
+    Warm starting from the neighbouring point makes the sweep continuous and
+    cheap: with the same problem shape every point reuses one compiled step.
+    """
+    ensure_float64()
+    check_option(sweep, "sweep", SWEEPS)
+    grid = [float(v) for v in np.atleast_1d(np.asarray(values, dtype=float))]
+    if not grid or any(not np.isfinite(v) or v < 0 or (sweep == "xi_max" and v == 0) for v in grid):
+        raise InvalidArgumentError(f"values: expected a non-empty grid of finite values >= 0 (> 0 for xi_max), got {values!r}")
+    if "mu" in options or "xi_max" in options:
+        raise InvalidArgumentError("options: expected no 'mu' or 'xi_max' (they are set by the sweep), got one")
+    settings = {"g": g, "tau": tau, "d": d, "beta0": beta0, "w0": np.asarray(weights0, float).tolist()
+                if not hasattr(weights0, "nodes") else sorted(weights0.edges(data="weight")), **options}
+    designs, computed, resumed = [], 0, 0
+    w, beta = weights0, beta0
+    for index, value in enumerate(grid):
+        key = _key(sweep, value, {**settings, "index": index})
+        path = _point_path(out_dir, index) if out_dir is not None else None
+        design = _load_point(path, key) if path is not None else None
+        if design is None:
+            design = optimize(w, g=g, tau=tau, d=d, beta0=beta, quiet=quiet, **{sweep: value}, **options)
+            computed += 1
+            if path is not None:
+                _atomic_write_text(path, json.dumps({"key": key, "index": index, "sweep": sweep,
+                                                     "value": value, "design": design.to_dict()}))
+        else:
+            resumed += 1
+        designs.append(design)
+        if callback is not None:
+            callback(index, design)
+        w, beta = design.weights, design.beta
+    return _assemble(sweep, grid, designs, computed, resumed)
+
+
+def _assemble(sweep, grid, designs, computed, resumed) -> FrontierResult:
+    risks = [_max_risk(dz) for dz in designs]
+    xi = np.array([dz.xi for dz in designs])
+    max_risk = np.array([r for r, _ in risks])
+    return FrontierResult(sweep=sweep, values=np.asarray(grid), xi=xi, max_risk=max_risk,
+                          sigma=np.stack([dz.sigma for dz in designs]), designs=designs,
+                          pareto=pareto_mask(xi, max_risk), risk_name=risks[0][1],
+                          computed=computed, resumed=resumed)

@@ -1,0 +1,89 @@
+"""Tests of riskdesign.runner and the experiment kinds evaluate / optimize / frontier / sweep."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import networkx as nx
+import numpy as np
+import pytest
+import yaml
+
+import riskdesign as rd
+from riskdesign.errors import ConfigError
+from riskdesign.runner import cli_run, run_experiment
+
+PLATOON = {"n": 4, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.2}
+RISK = {"c": 1.5, "eps_collision": 0.05, "a": 2.0, "h": 3.0, "eps_detachment": 0.1}
+DESIGN = {"objective": "max_collision", "max_steps": 100}
+
+
+@pytest.fixture(autouse=True)
+def _no_persistent_cache(monkeypatch):
+    monkeypatch.setenv("RISKDESIGN_JAX_CACHE", "0")
+
+
+def _cfg(kind, **sections):
+    return {"experiment": kind, "seed": 3, "platoon": PLATOON, "risk": RISK,
+            "graph": {"kind": "complete", "k": 1.0}, **sections}
+
+
+def test_optimize_writes_every_output(tmp_path):
+    summary = run_experiment(_cfg("optimize", design=DESIGN), tmp_path, quiet=True)
+    for name in ("config.resolved.yaml", "config.resolved.json", "results.json", "design.json",
+                 "design_pairs.csv", "history.csv", "design.graphml", "design_graph.png",
+                 "design_risk_profile.png", "convergence.png", "start_graph.png"):
+        assert (tmp_path / name).is_file(), name
+    resolved = yaml.safe_load((tmp_path / "config.resolved.yaml").read_text())
+    assert resolved["seed"] == 3 and resolved["provenance"]["riskdesign_version"] == rd.__version__
+    assert resolved["design"]["optimizer"] == "adam"  # defaults are recorded
+    design = rd.DesignResult.load(tmp_path / "design.json")
+    graph = nx.read_graphml(tmp_path / "design.graphml")
+    assert graph.number_of_edges() == design.n_edges
+    rows = list(csv.DictReader(open(tmp_path / "design_pairs.csv")))
+    assert len(rows) == 3 and float(rows[0]["sigma"]) == pytest.approx(design.sigma[0])
+    assert summary["max_collision_risk"] <= summary["max_collision_risk_start"]
+    assert json.loads((tmp_path / "results.json").read_text())["seed"] == 3
+
+
+def test_evaluate_and_sweep(tmp_path):
+    ev = run_experiment(_cfg("evaluate"), tmp_path / "ev", quiet=True)
+    w = np.asarray(rd.topologies.complete(4, 1.0))
+    assert ev["max_sigma"] == pytest.approx(float(np.max(rd.sigma(w, g=1.5, tau=0.1, beta=2.2))))
+    sw = run_experiment(_cfg("sweep", sweep={"parameter": "scale", "values": [0.5, 1.0, 1.5], "pair": [2, 3]}),
+                        tmp_path / "sw", quiet=True)
+    rows = list(csv.DictReader(open(tmp_path / "sw" / "sweep.csv")))
+    assert len(rows) == 3 and sw["best_value"] in (0.5, 1.0, 1.5)
+    assert (tmp_path / "sw" / "sweep.png").is_file()
+
+
+def test_frontier_experiment_writes_points_and_figure(tmp_path):
+    cfg = _cfg("frontier", design=DESIGN, frontier={"sweep": "mu", "values": [0.0, 0.01]})
+    summary = run_experiment(cfg, tmp_path, quiet=True)
+    assert summary["points"] == 2 and (tmp_path / "frontier.png").is_file()
+    assert len(list((tmp_path / "points").glob("point_*.json"))) == 2
+    assert summary["theorem6_xi_bound"] == pytest.approx(float(rd.xi_lower_bound(4, 0.1, summary_beta(tmp_path))))
+    again = run_experiment(cfg, tmp_path, quiet=True)
+    assert again["resumed"] == 2 and again["computed"] == 0
+
+
+def summary_beta(out):
+    return json.loads((out / "frontier.json").read_text())["beta"][0]
+
+
+def test_invalid_config_fails_before_any_work(tmp_path):
+    out = tmp_path / "never"
+    bad = _cfg("optimize", design={**DESIGN, "objective": "maxx"})
+    with pytest.raises(ConfigError, match=r"design\.objective: expected one of \[.*\], got 'maxx'"):
+        run_experiment(bad, out)
+    assert not out.exists()
+
+
+def test_cli_run_exit_codes(tmp_path, capsys):
+    path = tmp_path / "c.yaml"
+    path.write_text(yaml.safe_dump(_cfg("evaluate")))
+    assert cli_run([str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    path.write_text(yaml.safe_dump({**_cfg("evaluate"), "platoon": {**PLATOON, "n": 1}}))
+    assert cli_run([str(path), "--out", str(tmp_path / "o2")]) == 2
+    assert "riskdesign: error: platoon.n: expected a finite number in [2, inf], got 1" in capsys.readouterr().err
