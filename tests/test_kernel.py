@@ -65,11 +65,23 @@ def _relative_error(value, reference):
 
 
 def _shared_reference_path():
+    # the project's shared/ beside the checkout first; else the verbatim copy
+    # committed in tests/data (checked equal to shared/ by test_data_copy_is_verbatim)
     for level in (2, 1):
         path = HERE.parents[level] / "shared/reference/f_reference.csv"
         if path.exists():
             return path
-    return None
+    copy = HERE.parent / "data/f_reference_shared.csv"
+    return copy if copy.exists() else None
+
+
+def test_data_copy_is_verbatim():
+    shared = [HERE.parents[level] / "shared/reference/f_reference.csv" for level in (2, 1)]
+    shared = [path for path in shared if path.exists()]
+    copy = HERE.parent / "data/f_reference_shared.csv"
+    assert copy.exists()
+    if shared:
+        assert copy.read_bytes() == shared[0].read_bytes()
 
 
 def _read_csv(path):

@@ -26,8 +26,9 @@ def _a(s2):
 
 def _reference():
     here = pathlib.Path(__file__).resolve()
-    for root in (here.parents[2], here.parents[1]):
-        path = root / "shared/reference/f_reference.csv"
+    candidates = [root / "shared/reference/f_reference.csv" for root in (here.parents[2], here.parents[1])]
+    candidates.append(here.parent / "data/f_reference_shared.csv")  # verbatim copy
+    for path in candidates:
         if path.exists():
             return np.loadtxt(path, delimiter=",", comments="#", skiprows=5, usecols=(0, 1, 2))
     pytest.skip("shared/reference/f_reference.csv not found")

@@ -44,7 +44,8 @@ def reference_file() -> pathlib.Path | None:
         path = parent / "shared/reference/f_reference.csv"
         if path.exists():
             return path
-    return None
+    copy = here.parent / "data/f_reference_shared.csv"  # verbatim copy (tests/test_kernel.py)
+    return copy if copy.exists() else None
 
 
 # jitted once per module and shared by the tests below (few compiles)
