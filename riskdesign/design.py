@@ -263,7 +263,7 @@ def _risk_parameters(terms, c, eps_collision, a, h, eps_detachment):
                 what = "a value in (0, 0.5)" if name.startswith("eps") else (
                     "a value >= 1" if name in ("c", "a") else "a value > 0")
                 raise InvalidArgumentError(f"{name}: expected {what}, got {v!r}")
-    # placeholders keep unused branches finite; they are never used by an objective
+    # finite stand-in values keep unused branches finite; they are never used by an objective
     safe = {"c": 1.0, "eps_collision": 0.25, "a": 2.0, "h": 1.0, "eps_detachment": 0.25}
     return {k: (safe[k] if v is None else float(v)) for k, v in given.items()}
 
