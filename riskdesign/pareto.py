@@ -131,7 +131,7 @@ def frontier(weights0, *, g, tau, d, beta0, values, sweep="mu", out_dir=None,
         Grid of μ (``sweep="mu"``) or Ξ_max (``sweep="xi_max"``), in sweep order.
     sweep : {"mu", "xi_max"}
     out_dir : path, optional
-        Directory for ``points/point_XXXX.json`` (written atomically as each
+        Directory for ``points/point_<index>.json`` (4-digit index) (written atomically as each
         point finishes); finished points with the same settings are skipped.
     callback : callable, optional
         ``callback(index, design)`` after each point is written.

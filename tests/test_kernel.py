@@ -93,16 +93,15 @@ def _read_csv(path):
 @pytest.fixture(scope="module")
 def shared_reference():
     path = _shared_reference_path()
-    if path is None:
-        pytest.skip("shared/reference/f_reference.csv not found next to the repository")
+    # never skip: the verbatim copy in tests/data is committed
+    assert path is not None, "f_reference.csv missing from shared/ and tests/data"
     rows = _read_csv(path)
     return {key: np.array([float(r[key]) for r in rows]) for key in ("s1", "s2", "f", "margin_s1")}
 
 
 @pytest.fixture(scope="module")
 def extra_reference():
-    if not EXTRA_CSV.exists():
-        pytest.skip("tests/data/f_reference_extra.csv missing: run tests/data/make_f_reference.py")
+    assert EXTRA_CSV.exists(), "tests/data/f_reference_extra.csv missing: run tests/data/make_f_reference.py"
     rows = _read_csv(EXTRA_CSV)
     data = {key: np.array([float(r[key]) for r in rows])
             for key in ("s1", "s2", "margin_s1", "f", "df_ds1", "df_ds2", "est_rel_err")}

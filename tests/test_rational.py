@@ -31,7 +31,7 @@ def _reference():
     for path in candidates:
         if path.exists():
             return np.loadtxt(path, delimiter=",", comments="#", skiprows=5, usecols=(0, 1, 2))
-    pytest.skip("shared/reference/f_reference.csv not found")
+    raise AssertionError("f_reference.csv missing from shared/ and tests/data")
 
 
 @pytest.fixture(scope="module")

@@ -98,8 +98,7 @@ def test_values_beyond_the_ends():
 
 def test_margin_matches_reference_file():
     path = reference_file()
-    if path is None:
-        pytest.skip("shared/reference/f_reference.csv not found next to the repository")
+    assert path is not None, "f_reference.csv missing from shared/ and tests/data"
     data = np.loadtxt(path, delimiter=",", comments="#", skiprows=5)
     s1, s2, margin = data[:, 0], data[:, 1], data[:, 4]
     np.testing.assert_allclose(rd.stability_margin(s1, s2), margin, rtol=2e-3, atol=1e-9)  # file has 4 digits
