@@ -18,6 +18,7 @@ __all__ = [
     "DivergenceError",
     "ResourceError",
     "OutputError",
+    "TaskError",
     "RiskDesignWarning",
 ]
 
@@ -63,6 +64,18 @@ class OutputError(RiskDesignError, OSError):
 
     The message names the path (or the ``--out`` folder) and the reason in one line.
     """
+
+
+class TaskError(RiskDesignError, RuntimeError):
+    """Some units of work of a run failed; the message names their keys and says what was kept.
+
+    Raised after every other unit has finished (one failing unit never stops
+    the others); ``failed`` maps each failed unit's key to its error line.
+    """
+
+    def __init__(self, message: str, failed: dict | None = None):
+        super().__init__(message)
+        self.failed = dict(failed or {})
 
 
 class RiskDesignWarning(UserWarning):

@@ -74,3 +74,13 @@ def test_optimize_reaches_the_hard_limit_with_all_pairs():
                       options=rd.DesignOptions(progress=False))
     assert res.converged
     assert float(np.max(res.sigma)) == pytest.approx(float(rd.sigma_star(1.5, 0.1)), rel=1e-8)
+
+
+def test_local_workers_run_units():
+    """The oldest supported Dask (distributed 2024.8): a LocalCluster maps units like the in-process default."""
+    pytest.importorskip("distributed")
+    from riskdesign.app.execution import Execution, Pool
+
+    with Pool(Execution(workers=2)) as pool:
+        outcomes = sorted(pool.map(abs, [-3, -1, 2]))
+    assert [(o.index, o.result, o.error) for o in outcomes] == [(0, 3, None), (1, 1, None), (2, 2, None)]

@@ -105,7 +105,8 @@ DESIGN = {
     **schema_of(DesignConstraints),
     **schema_of(DesignOptions, skip=("seed",)),
     "allowed": _opt("choice", "all", choices=("all", "start", "path", "range"),
-                    doc="links that may carry weight: all pairs, the start's, the path, or |i-j| <= range"),
+                    doc="links that may carry weight: all pairs, the start's, the path, or vehicles at most "
+                        "design.range apart"),
     "range": _opt("int", None, low=1, nullable=True, doc="communication range r for allowed: range"),
 }
 #: keys of the first design layer and what replaced them
@@ -445,8 +446,10 @@ def reference_markdown() -> str:
              "thing is seeded from it), `name`, `description` (strings).", ""]
     blocks = [("platoon", PLATOON, "every kind (required)"), ("risk", RISK, "every kind (optional)"),
               ("graph", GRAPH, "every kind (the start graph)"), ("output", OUTPUT, "every kind"),
-              ("design", DESIGN, "optimize, frontier"), ("frontier", FRONTIER, "frontier (required)"),
+              ("design", DESIGN, "optimize, frontier, study"), ("frontier", FRONTIER, "frontier (required)"),
               ("sweep", SWEEP, "sweep (required)")]
+    study = _sections_of("study")["study"][0]   # declared by the kind (riskdesign.app.kinds.study)
+    blocks.append(("study", study, "study (required): the grid n × tau × family, one unit of work per point"))
     for name, schema, used in blocks:
         lines += [f"## `{name}` — {used}", "", "| key | type and range | default | meaning |", "|---|---|---|---|"]
         for key, field in schema.items():

@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import argparse
 import base64
+import contextlib
 import copy
+import functools
 import gc
 import html
 import os
@@ -136,7 +138,7 @@ def _finished_experiment(folder, config) -> dict | None:
                 cpu_seconds=round(state.get("cpu_seconds", 0.0), 1), reused=True)
 
 
-def _run_one(path, out_dir, quick, resume=False):
+def _run_one(path, out_dir, quick, resume=False):  # one unit of work of a reproduction (runs on a worker)
     """One unit of work: run one config into ``out_dir/<name>``; return its summary (``error`` instead of raising).
 
     With ``resume`` a sub-folder holding the complete run of the same config
@@ -178,16 +180,26 @@ def _reproduction_hash(configs, quick) -> str:
                            "configs": {entry.name: hashlib.sha256(entry.read_bytes()).hexdigest() for entry in configs}})
 
 
-def _run_all(out, configs, summaries, *, quick, quiet, resume) -> dict:
-    """Every experiment (progress bar with ETA), then the report; a JSON-able result."""
+def _run_all(out, configs, summaries, *, quick, quiet, resume, pool=None) -> dict:
+    """Every experiment (on ``pool``; progress bar with ETA), then the report; a JSON-able result.
+
+    ``summaries`` fills in config order whatever the order of completion.
+    """
+    from .execution import Pool
     from .runner import progress_bar
 
     start, cpu = time.perf_counter(), time.process_time()
-    with progress_bar(len(configs), desc="reproduce", unit="experiment", quiet=quiet) as bar:
-        for path in configs:
-            bar.set_postfix_str(_stem(path))
-            summaries.append(_run_one(path, out, quick, resume))
+    done = [None] * len(configs)
+    with progress_bar(len(configs), desc="reproduce", unit="experiment", quiet=quiet) as bar, \
+            contextlib.ExitStack() as stack:
+        pool = pool if pool is not None else stack.enter_context(Pool())
+        for outcome in pool.map(functools.partial(_run_one, out_dir=out, quick=quick, resume=resume), configs):
+            done[outcome.index] = outcome.result if outcome.error is None else _failed_summary(
+                configs[outcome.index], outcome.error)
+            summaries[:] = [s for s in done if s is not None]
+            bar.set_postfix_str(_stem(configs[outcome.index]))
             bar.update(1)
+    summaries[:] = done
     seconds = time.perf_counter() - start
     report = write_report(out, summaries, quick=quick, seconds=seconds, cpu_seconds=time.process_time() - cpu)
     claims = [dict(c, experiment=s["directory"]) for s in summaries for c in s["claims"]]
@@ -197,6 +209,13 @@ def _run_all(out, configs, summaries, *, quick, quiet, resume) -> dict:
             "seconds": seconds, "failed": failed}
 
 
+def _failed_summary(path, error: str) -> dict:
+    """The summary of an experiment whose worker failed outside :func:`_run_one` (e.g. it was killed repeatedly)."""
+    name = _stem(path)
+    return {"experiment": name, "claims": [], "figures": [], "error": error, "traceback": error,
+            "config": path.name, "directory": name}
+
+
 def _interrupted(out, done, total) -> str:
     rest = f"run only the remaining {total - done}" if done < total else "write the report without rerunning any"
     return (f"interrupted after {done} of {total} experiments (kept in {out}); rerun the same command with "
@@ -204,7 +223,7 @@ def _interrupted(out, done, total) -> str:
 
 
 def reproduce(out_dir, *, quick: bool = False, quiet: bool = False, config_dir=None, resume: bool = False,
-              force: bool = False) -> dict:
+              force: bool = False, execution=None) -> dict:
     """Run every paper experiment and write ``REPORT.md`` / ``REPORT.html`` into ``out_dir``.
 
     Parameters
@@ -224,6 +243,11 @@ def reproduce(out_dir, *, quick: bool = False, quiet: bool = False, config_dir=N
         experiments that finished are not run again.
     force : bool, keyword-only
         Delete the previous results in ``out_dir`` first.
+    execution : Execution, optional, keyword-only
+        Where the experiments run (:mod:`riskdesign.app.execution`): one
+        after the other in this process (default), or side by side on local
+        workers / a Dask cluster sharing the file system of ``out_dir``;
+        the report is the same.
 
     Returns
     -------
@@ -248,25 +272,28 @@ def reproduce(out_dir, *, quick: bool = False, quiet: bool = False, config_dir=N
     measured times are in ``docs/reproduction.md`` and in the report.
     """
     from . import run_folder as rf
+    from .execution import Execution, Pool
     from ..errors import InvalidArgumentError
 
+    execution = execution if execution is not None else Execution()
     configs = _experiments(config_dir)  # before anything is written: none found is an error
     if resume and force:
         raise InvalidArgumentError("--resume, --force: expected at most one of them, got both")
     out = rf.out_path(out_dir)
     digest = _reproduction_hash(configs, quick)
-    with rf.locked_folder(out, digest=digest, experiment="reproduce", resume=resume, force=force) as decision:
+    with Pool(execution) as pool, rf.locked_folder(out, digest=digest, experiment="reproduce", resume=resume,
+                                                   force=force) as decision:
         if decision.action == "complete":
             result = decision.state.get("summary") or {}
         else:
-            state = rf.new_state("reproduce", digest, decision)
+            state = dict(rf.new_state("reproduce", digest, decision), execution=execution.describe())
             try:
                 rf.write_state(out, state)
             except OSError as exc:
                 raise rf.os_error(exc, f"--out {out}") from exc
             summaries = []
             result = rf.record(out, state, lambda: _run_all(out, configs, summaries, quick=quick, quiet=quiet,
-                                                            resume=decision.action == "resume"),
+                                                            resume=decision.action == "resume", pool=pool),
                                lambda exc: _interrupted(out, len(summaries), len(configs)))
     return dict(result, report=pathlib.Path(result["report"]), html=pathlib.Path(result["html"]))
 
@@ -479,12 +506,18 @@ def add_reproduce_arguments(parser: argparse.ArgumentParser) -> None:
                        help="continue the reproduction in DIR (same mode and configs): finished experiments are kept")
     again.add_argument("--force", action="store_true", help="delete the previous results in DIR and start over")
     parser.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    from .runner import add_execution_arguments
+
+    add_execution_arguments(parser)
 
 
 def reproduce_command(args: argparse.Namespace) -> int:
     """Reproduce every figure and claim of the paper into DIR/REPORT.md (and REPORT.html)."""
+    from .runner import execution_of
+
+    execution = execution_of(args)
     result = reproduce(args.out, quick=args.quick, quiet=args.quiet, resume=getattr(args, "resume", False),
-                       force=getattr(args, "force", False))
+                       force=getattr(args, "force", False), execution=execution)
     if not args.quiet:
         counts = {}
         for c in result["claims"]:

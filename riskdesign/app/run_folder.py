@@ -456,7 +456,8 @@ def record(folder, state: dict, work: Callable[[], dict], interrupted: Callable[
             raise
         raise error from exc
     except BaseException as exc:
-        _finish(folder, state, "failed", error=f"{type(exc).__name__}: {exc}"[:2000])
+        extra = {"failed_units": exc.failed} if isinstance(getattr(exc, "failed", None), dict) else {}
+        _finish(folder, state, "failed", error=f"{type(exc).__name__}: {exc}"[:2000], **extra)
         raise
     try:
         write_state(folder, {**state, "status": "complete", "summary": summary, "finished_utc": _now(),
@@ -502,28 +503,64 @@ def _decoded(value):
     return from_jsonable(value)
 
 
-def run_units(folder, units: Sequence[Unit], work: Callable[[Any], dict], *, progress=None) -> list:
+def run_units(folder, units: Sequence[Unit], work: Callable[[Any], dict], *, progress=None, pool=None,
+              what: str = "units") -> list:
     """Results of every unit: read back when ``points/<name>.json`` holds it, else ``work(argument)``.
 
-    Each computed result is written atomically as soon as it is ready (key
-    and result), so an interrupted run loses at most the units in flight
-    and a rerun with ``--resume`` computes only the others.  A corrupt or
-    partial file is recomputed with a :class:`~riskdesign.errors.RiskDesignWarning`.
-    The units are independent: a scheduler may run ``work`` on them in any
-    order or in parallel.  ``progress`` (a tqdm bar) is advanced per unit.
+    The pending units go to ``pool`` (a :class:`riskdesign.app.execution.Pool`;
+    default: in this process, in order).  Each result is written atomically
+    as soon as it arrives (key and result), so an interrupted or killed run
+    loses at most the units in flight and a rerun with ``--resume`` computes
+    only the others.  A corrupt or partial file is recomputed with a
+    :class:`~riskdesign.errors.RiskDesignWarning`.  ``progress`` (a tqdm bar)
+    is advanced per unit.
+
+    Raises
+    ------
+    TaskError
+        After every other unit finished, if some units raised: names each
+        failed unit and its error; the finished ones are kept.
     """
-    results = []
+    from .execution import Pool
+
     directory = pathlib.Path(folder) / UNITS_DIR
-    for unit in units:
-        path = directory / f"{unit.name}.json"
-        result = read_record(path, unit.key, lambda data: _decoded(data["result"]))
-        if result is None:
-            result = work(unit.argument)
-            atomic_write_text(path, json.dumps(to_jsonable({"key": unit.key, "result": result})))
-        results.append(result)
-        if progress is not None:
-            progress.update(1)
+    results: list = [None] * len(units)
+    pending = []
+    for index, unit in enumerate(units):
+        stored = read_record(directory / f"{unit.name}.json", unit.key, lambda data: _decoded(data["result"]))
+        if stored is None:
+            pending.append(index)
+        else:
+            results[index] = stored
+            if progress is not None:
+                progress.update(1)
+    failed = {}
+    with contextlib.ExitStack() as stack:
+        pool = pool if pool is not None else stack.enter_context(Pool())
+        for outcome in pool.map(work, [units[i].argument for i in pending]):
+            unit = units[pending[outcome.index]]
+            if outcome.error is not None:
+                failed[unit.name] = outcome.error
+            else:
+                atomic_write_text(directory / f"{unit.name}.json",
+                                  json.dumps(to_jsonable({"key": unit.key, "result": outcome.result})))
+                results[pending[outcome.index]] = outcome.result
+            if progress is not None:
+                progress.update(1)
+    if failed:
+        raise _failures(folder, failed, len(units), what)
     return results
+
+
+def _failures(folder, failed: dict, total: int, what: str):
+    from ..errors import TaskError
+
+    listed = "; ".join(f"{name} ({error})" for name, error in sorted(failed.items())[:5])
+    more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
+    kept = total - len(failed)
+    return TaskError(f"{len(failed)} of {total} {what} failed: {listed}{more}. The {kept} finished are kept in "
+                     f"{pathlib.Path(folder) / UNITS_DIR}; fix the cause and rerun with --resume to compute only the "
+                     f"failed ones (failed keys also in {STATE_FILE})", failed)
 
 
 def count_units(folder, pattern: str) -> int:

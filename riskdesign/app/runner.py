@@ -37,7 +37,6 @@ import csv
 import importlib
 import inspect
 import io
-import os
 import pathlib
 import platform
 import sys
@@ -47,6 +46,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import run_folder as rf
+from .execution import Execution, Pool, enable_compilation_cache
 from .config import load_config
 from .._io import atomic_write_text, to_jsonable
 from .._io import write_json as _write_json
@@ -54,25 +54,8 @@ from .._resources import array_bytes, check_memory
 from ..errors import ConfigError, InvalidArgumentError, OutputError
 
 __all__ = ["run_experiment", "execute", "RunOutcome", "prepare", "check_resources", "config_hash", "cli_run",
-           "add_run_arguments", "run_command", "build_graph", "allowed_mask", "risks_of", "write_json", "write_csv",
+           "add_run_arguments", "add_execution_arguments", "execution_of", "run_command", "build_graph", "allowed_mask", "risks_of", "write_json", "write_csv",
            "progress_bar", "kind_module"]
-
-
-def _enable_compilation_cache() -> None:
-    """Persistent XLA cache for CLI runs (``RISKDESIGN_JAX_CACHE=0`` disables; a cache the user set is kept)."""
-    target = os.environ.get("RISKDESIGN_JAX_CACHE", str(pathlib.Path.home() / ".cache" / "riskdesign" / "jax"))
-    if target in ("", "0"):
-        return
-    import jax
-
-    if jax.config.jax_compilation_cache_dir:
-        return
-
-    try:
-        jax.config.update("jax_compilation_cache_dir", target)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
-    except Exception:  # pragma: no cover - older jax without the option
-        pass
 
 
 def build_graph(config) -> np.ndarray:
@@ -271,8 +254,12 @@ def _runtime_config(config, quiet: bool) -> dict:
     return out
 
 
-def _call_kind(module, config, out, quiet):
-    kwargs = {"quiet": quiet} if "quiet" in inspect.signature(module.run).parameters else {}
+def _call_kind(module, config, out, quiet, pool: Pool):
+    """The kind's ``run``; kinds made of units take ``pool`` (the others run in-process whatever the execution)."""
+    accepted = inspect.signature(module.run).parameters
+    kwargs = {"quiet": quiet} if "quiet" in accepted else {}
+    if "pool" in accepted:
+        kwargs["pool"] = pool
     return module.run(_runtime_config(config, quiet), out, **kwargs) or {}
 
 
@@ -297,17 +284,24 @@ class RunOutcome(NamedTuple):
     reused: bool
 
 
-def execute(module, config, out_dir, *, quiet=False, resume=False, force=False, digest=None) -> RunOutcome:
-    """Steps 2-4 for a validated and prepared config (see the module docstring)."""
+def execute(module, config, out_dir, *, quiet=False, resume=False, force=False, digest=None,
+            execution: Execution | None = None) -> RunOutcome:
+    """Steps 2-4 for a validated and prepared config (see the module docstring).
+
+    ``execution`` (:class:`~riskdesign.app.execution.Execution`) says where the
+    kind's units run; it is not part of the config hash, so a run started
+    serially may be resumed on workers and vice versa.
+    """
+    execution = execution if execution is not None else Execution()
     import yaml
 
     out = rf.out_path(out_dir)
     digest = digest or config_hash(config)
-    with rf.locked_folder(out, digest=digest, experiment=config["experiment"], resume=resume,
-                          force=force) as decision:
+    with Pool(execution) as pool, rf.locked_folder(out, digest=digest, experiment=config["experiment"],
+                                                   resume=resume, force=force) as decision:
         if decision.action == "complete":
             return RunOutcome(decision.state.get("summary") or {}, True)
-        state = rf.new_state(config["experiment"], digest, decision)
+        state = dict(rf.new_state(config["experiment"], digest, decision), execution=execution.describe())
         try:
             rf.write_state(out, state)
             resolved = _resolved(config, digest)
@@ -317,8 +311,8 @@ def execute(module, config, out_dir, *, quiet=False, resume=False, force=False, 
             raise
         except OSError as exc:
             raise rf.os_error(exc, f"--out {out}") from exc
-        _enable_compilation_cache()
-        summary = rf.record(out, state, lambda: _call_kind(module, config, out, quiet),
+        enable_compilation_cache()
+        summary = rf.record(out, state, lambda: _call_kind(module, config, out, quiet, pool),
                             lambda exc: interrupted_message(module, config, out, exc))
         return RunOutcome(summary, False)
 
@@ -328,7 +322,8 @@ def _check_flags(resume, force) -> None:
         raise InvalidArgumentError("--resume, --force: expected at most one of them, got both")
 
 
-def run_experiment(config_or_path, out_dir, *, quiet=False, resume=False, force=False) -> dict:
+def run_experiment(config_or_path, out_dir, *, quiet=False, resume=False, force=False,
+                   execution: Execution | None = None) -> dict:
     """Validate a config (file or mapping), then run its experiment into ``out_dir``.
 
     Parameters
@@ -345,6 +340,10 @@ def run_experiment(config_or_path, out_dir, *, quiet=False, resume=False, force=
         returned as is.
     force : bool, keyword-only
         Remove the previous run's files from ``out_dir`` and start over.
+    execution : Execution, optional, keyword-only
+        Where the units of work run (:mod:`riskdesign.app.execution`): in
+        this process (default), on local workers or on a Dask cluster; the
+        results are the same.
 
     Returns
     -------
@@ -357,6 +356,8 @@ def run_experiment(config_or_path, out_dir, *, quiet=False, resume=False, force=
         If the configuration is invalid (nothing is written then).
     OutputError
         ``out_dir`` holds another run, is locked by a running one, or cannot be written.
+    TaskError
+        Some units of work failed (each named with its error); the others are kept for ``resume``.
     RunInterrupted
         Ctrl-C (a ``KeyboardInterrupt``); its message says how to resume.
 
@@ -368,16 +369,16 @@ def run_experiment(config_or_path, out_dir, *, quiet=False, resume=False, force=
     ...
     riskdesign.errors.ConfigError: experiment: expected one of [...], got 'nope'
     """
-    return _run(config_or_path, out_dir, quiet=quiet, resume=resume, force=force).summary
+    return _run(config_or_path, out_dir, quiet=quiet, resume=resume, force=force, execution=execution).summary
 
 
-def _run(config_or_path, out_dir, *, quiet, resume, force) -> RunOutcome:
+def _run(config_or_path, out_dir, *, quiet, resume, force, execution=None) -> RunOutcome:
     config = load_config(config_or_path)
     _check_flags(resume, force)
     rf.out_path(out_dir)
     module = kind_module(config["experiment"])
     prepare(module, config)
-    return execute(module, config, out_dir, quiet=quiet, resume=resume, force=force)
+    return execute(module, config, out_dir, quiet=quiet, resume=resume, force=force, execution=execution)
 
 
 # ------------------------------------------------------------------------------------- CLI
@@ -392,13 +393,30 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                             "are reused")
     again.add_argument("--force", action="store_true", help="delete the previous run's results in DIR and start over")
     parser.add_argument("--quiet", action="store_true", help="no progress bars or summary")
+    add_execution_arguments(parser)
+
+
+def add_execution_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--workers N | --scheduler ADDRESS`` (shared by ``run`` and ``reproduce``)."""
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", metavar="N", type=int, default=None,
+                       help="run the units of work (sweep values, study points, experiments) on N local worker "
+                            "processes (needs riskdesign[dask]); default: in this process")
+    where.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                       help="run them on an existing Dask cluster, e.g. tcp://host:8786 (see docs/cluster.md)")
+
+
+def execution_of(args: argparse.Namespace) -> Execution:
+    """The :class:`~riskdesign.app.execution.Execution` of parsed ``--workers`` / ``--scheduler`` flags."""
+    return Execution(workers=getattr(args, "workers", None), scheduler=getattr(args, "scheduler", None))
 
 
 def run_command(args: argparse.Namespace) -> int:
     """Run a config-driven experiment (evaluate, optimize, frontier, sweep, ...)."""
     start = time.perf_counter()
+    execution = execution_of(args)  # flag errors first, before the config is read
     outcome = _run(args.config, args.out, quiet=args.quiet, resume=getattr(args, "resume", False),
-                   force=getattr(args, "force", False))
+                   force=getattr(args, "force", False), execution=execution)
     if not args.quiet:
         if outcome.reused:
             print(f"nothing to do: {args.out} already holds the complete results of this config")

@@ -3,12 +3,15 @@
 ``sweep.parameter = scale`` multiplies all weights by a common gain r
 (Example 1: risk is not monotone in r when τ > 0).
 
-Resumable: each value is one unit of work whose row is written atomically
+Resumable and parallel: each value is one unit of work (run in-process, or
+on workers with ``--workers`` / ``--scheduler``) whose row is written atomically
 to ``DIR/points/value_<index>.json`` (:func:`riskdesign.app.run_folder.run_units`);
 ``riskdesign run ... --resume`` computes only the missing (or corrupt) ones.
 """
 
 from __future__ import annotations
+
+import functools
 
 import numpy as np
 
@@ -53,15 +56,16 @@ def finished_units(config, out_dir) -> tuple:
     return min(count_units(out_dir, "value_*.json"), total), total, "sweep values"
 
 
-def run(config, out_dir, *, quiet=False) -> dict:
-    """Evaluate the configured graph at every value of ``sweep.parameter``."""
+def run(config, out_dir, *, quiet=False, pool=None) -> dict:
+    """Evaluate the configured graph at every value of ``sweep.parameter`` (the values run on ``pool``)."""
     from riskdesign.app import plotting
 
     name, values, pair = config["sweep"]["parameter"], config["sweep"]["values"], config["sweep"]["pair"]
     start = build_graph(config)
     index = None if pair is None else min(pair) - 1
     with progress_bar(len(values), desc="sweep", unit="value", quiet=quiet) as bar:
-        points = run_units(out_dir, _units(config), lambda value: sweep_point(config, start, value), progress=bar)
+        points = run_units(out_dir, _units(config), functools.partial(sweep_point, config, start), progress=bar,
+                           pool=pool, what="sweep values")
     rows = [(p["value"], p["sigma"], p["collision"], p["xi"], p["min_margin"]) for p in points]
     curves = {kind: [p[kind] for p in points] for kind in ("sigma", "collision", "detachment")}
     label = "pair" if index is not None else "max"

@@ -1,0 +1,95 @@
+"""Scale-out: ``riskdesign run --workers 2`` against the in-process run of the same 40-point study, side by side.
+
+The study (written to a temporary folder) designs a 10-vehicle platoon on
+the path family at 40 delays τ ∈ [0.03, 0.2], each point with its frontier
+chain (two μ values) — 40 independent units of work, as in a delay sweep of
+a design study.  Both runs use the command line a user types
+(``riskdesign run CONFIG --out DIR [--workers 2]``) in fresh processes, and
+share one JAX persistent compilation cache (as a user's repeated runs do):
+a warm-up run fills it first, so neither timed run pays the one-off compile.
+Then, alternating, ``--repeat`` times: serial, ``--workers 2``.  The speed-up
+is serial wall time over worker wall time (median over repeats).  The two
+runs' point files are compared: the designs must be identical.
+
+The overhead of ``--workers`` on a 1-point run (which computes in-process,
+without starting a cluster) is measured the same way.
+
+Usage::
+
+    python benchmarks/bench_scale.py              # ~6 min on 2 cores
+    python benchmarks/bench_scale.py --repeat 3
+
+Goal (issue 14): ≥ 1.6× with 2 workers on a 2-core machine; 1-point overhead < 2 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import platform
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import yaml
+
+
+def study_config(points: int) -> dict:
+    taus = [round(0.03 + (0.2 - 0.03) * i / max(points - 1, 1), 6) for i in range(points)]
+    return {"experiment": "study", "name": "bench-scale", "seed": 0,
+            "platoon": {"n": 10, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.0},
+            "risk": {"c": 1.5, "eps_collision": 0.05}, "graph": {"k": 0.5},
+            "design": {"objective": "max_collision"},
+            "study": {"n": [10], "tau": taus, "family": ["path"], "frontier": [0.001, 0.01]},
+            "output": {"figures": False, "graphml": False}}
+
+
+def timed_run(config_path, out, env, extra=()) -> float:
+    shutil.rmtree(out, ignore_errors=True)
+    start = time.perf_counter()
+    subprocess.run(["riskdesign", "run", str(config_path), "--out", str(out), "--quiet", *extra], env=env, check=True)
+    return time.perf_counter() - start
+
+
+def designs(out) -> list:
+    rows = json.loads((pathlib.Path(out) / "results.json").read_text())["rows"]
+    return [{k: v for k, v in row.items() if k != "seconds"} for row in rows]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--points", type=int, default=40)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=1)
+    args = parser.parse_args(argv)
+    work = pathlib.Path(tempfile.mkdtemp(prefix="bench_scale_"))
+    env = dict(os.environ, RISKDESIGN_JAX_CACHE=str(work / "jax-cache"))
+    print(f"# bench_scale: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+          f"python {platform.python_version()}, {args.points} study points, --workers {args.workers}")
+    rows = []
+    for points in (args.points, 1):
+        config = work / f"study_{points}.yaml"
+        config.write_text(yaml.safe_dump(study_config(points)))
+        warm = timed_run(config, work / "warm", env)  # fills the shared compilation cache
+        serial, parallel = [], []
+        for _ in range(args.repeat):
+            serial.append(timed_run(config, work / "serial", env))
+            parallel.append(timed_run(config, work / "workers", env, ("--workers", str(args.workers))))
+        same = designs(work / "serial") == designs(work / "workers")
+        rows.append((points, warm, statistics.median(serial), statistics.median(parallel), same))
+    print(f"| points | warm-up (compile) s | serial s | --workers {args.workers} s | speed-up | overhead s | "
+          "same designs |")
+    print("|---:|---:|---:|---:|---:|---:|:---:|")
+    for points, warm, s, p, same in rows:
+        print(f"| {points} | {warm:.1f} | {s:.1f} | {p:.1f} | {s / p:.2f}× | {p - s:+.1f} | {'yes' if same else 'NO'} |")
+    shutil.rmtree(work, ignore_errors=True)
+    return 0 if all(row[4] for row in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

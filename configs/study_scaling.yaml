@@ -1,0 +1,23 @@
+# How the optimal worst-gap risk grows with the platoon size, for three link families and three delays:
+# a study of 54 independent design problems (each with its own frontier chain), made to be scaled out.
+#   riskdesign run configs/study_scaling.yaml --out results/scaling                    # in-process
+#   riskdesign run configs/study_scaling.yaml --out results/scaling --workers 2        # 2 local processes
+#   riskdesign run configs/study_scaling.yaml --out results/scaling --scheduler tcp://HOST:8786   # a cluster
+# (docs/cluster.md: SLURM/PBS with dask-jobqueue).  Interrupted runs continue with --resume.
+# Cost: the per-link designs (n <= 50) take seconds each; the common-gain designs of n = 200 and 500
+# minutes each (docs/cluster.md has the measured times): the whole study is hours on one 2-core machine.
+experiment: study
+name: scaling
+seed: 0
+platoon: {n: 10, g: 1.5, tau: 0.1, d: 0.5, beta: 2.0}   # Example 2's noise and gap; n and tau come from study
+risk: {c: 1.5, eps_collision: 0.05}
+graph: {k: 0.5}             # start weight on every allowed link (scaled into S when needed)
+design:
+  objective: max_collision  # the largest collision risk
+study:
+  n: [10, 20, 50, 100, 200, 500]
+  tau: [0.05, 0.1, 0.15]
+  family: [path, range, complete]
+  range: 3                  # a V2V radio reaching three vehicles either way
+  edges_max_n: 50           # above: one common gain on the family's links (and beta)
+  frontier: [0.001, 0.01]   # per point: max risk + mu * Xi, warm-started from the point's design

@@ -1,0 +1,313 @@
+r"""Where the units of work of a run execute: in-process (the default), local worker processes, or a Dask cluster.
+
+A run (``riskdesign run``, ``riskdesign reproduce``) splits its work into
+independent *units* — sweep values, study points (each with its own
+frontier chain and multistart solves), reproduction experiments — and hands
+them to a :class:`Pool` built from an :class:`Execution`:
+
+``Execution()``
+    the embedded default: every unit runs in this process, one after the
+    other, exactly as without this module (no Dask import, no extra process).
+``Execution(workers=N)`` (``--workers N``)
+    a :class:`distributed.LocalCluster` of N single-threaded worker
+    processes on this machine, started when the first batch of at least two
+    pending units arrives and stopped at the end of the run (a run with a
+    single pending unit computes it in-process: no cluster start-up).
+``Execution(scheduler=ADDRESS)`` (``--scheduler tcp://host:8786``)
+    an existing Dask cluster (e.g. started by ``dask-jobqueue`` on SLURM or
+    PBS, see ``docs/cluster.md``).  Workers need riskdesign installed; the
+    client writes every result, so workers need no access to ``--out`` —
+    except for ``reproduce``, whose experiments write their own folders and
+    therefore need a file system shared with the client.
+
+**Same answers everywhere.**  A unit's result depends only on its argument
+and its key: random parts take :func:`task_seed` (the config's seed and the
+unit's key), never a worker's state, so serial, ``--workers 2`` and a
+cluster give identical results (``tests/test_execution.py`` checks it
+bitwise).
+
+**Nothing lost.**  :meth:`Pool.map` yields each unit as soon as it finishes
+(the caller writes it atomically, :func:`riskdesign.app.run_folder.run_units`);
+a unit whose worker dies is rescheduled by the Dask scheduler on another
+worker (up to ``distributed.scheduler.allowed-failures`` times, default 3);
+a unit that raises is reported with its key and the others keep running.
+Workers share the JAX persistent compilation cache of the client
+(:func:`enable_compilation_cache`), so a shape compiled once is loaded, not
+recompiled, by the other workers and by later runs.
+
+May import: everything below the app layer (Dask only inside :class:`Pool`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import logging
+import os
+import pathlib
+import secrets
+import traceback
+from typing import Any, Callable, Iterator, NamedTuple, Sequence
+
+import numpy as np
+
+from ..errors import InvalidArgumentError
+
+__all__ = ["Execution", "EMBEDDED", "Pool", "Outcome", "task_seed", "enable_compilation_cache", "cache_directory",
+           "dask_available"]
+
+
+def cache_directory() -> str | None:
+    """The persistent XLA cache folder of CLI runs: ``RISKDESIGN_JAX_CACHE`` (``0`` or empty: none) or the default.
+
+    The default is ``~/.cache/riskdesign/jax``.
+    """
+    target = os.environ.get("RISKDESIGN_JAX_CACHE", str(pathlib.Path.home() / ".cache" / "riskdesign" / "jax"))
+    return None if target in ("", "0") else target
+
+
+def enable_compilation_cache(target: str | None = None) -> None:
+    """Use a persistent XLA compilation cache (a cache folder the user already set is kept).
+
+    ``target`` defaults to :func:`cache_directory`; ``None`` there disables it.
+    Called by the CLI runner and, with the client's folder, on every worker.
+    """
+    target = cache_directory() if target is None else target
+    if not target:
+        return
+    import jax
+
+    if jax.config.jax_compilation_cache_dir:
+        return
+    try:
+        jax.config.update("jax_compilation_cache_dir", target)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except Exception:  # pragma: no cover - older jax without the option
+        pass
+
+
+def task_seed(seed: int, key: str) -> int:
+    """The seed of one unit of work: a function of the config's ``seed`` and the unit's ``key`` only.
+
+    Where a unit runs (this process, worker 1 or 7 of a cluster) and in which
+    order never changes it.  Distinct keys give statistically independent
+    streams (:class:`numpy.random.SeedSequence` with the key's SHA-256 as
+    spawn key).
+
+    Examples
+    --------
+    >>> from riskdesign.app.execution import task_seed
+    >>> task_seed(0, "n=10") == task_seed(0, "n=10"), task_seed(0, "n=10") == task_seed(0, "n=20")
+    (True, False)
+    >>> 0 <= task_seed(3, "x") < 2**31
+    True
+    """
+    digest = hashlib.sha256(str(key).encode("utf-8")).digest()
+    words = tuple(int.from_bytes(digest[i:i + 4], "little") for i in range(0, 16, 4))
+    state = np.random.SeedSequence(int(seed), spawn_key=words).generate_state(1, dtype=np.uint32)
+    return int(state[0] >> 1)  # < 2**31: valid for every seed argument in riskdesign and NumPy
+
+
+def dask_available() -> bool:
+    """True when ``dask.distributed`` can be imported (the ``riskdesign[dask]`` extra)."""
+    import importlib.util
+
+    return importlib.util.find_spec("distributed") is not None  # without importing it (≈ 0.5 s)
+
+
+@dataclasses.dataclass(frozen=True)
+class Execution:
+    """Where units run: ``workers`` local processes, an existing ``scheduler``, or neither (in-process).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Number of local worker processes (``--workers``), at least 1.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``--scheduler``), e.g.
+        ``"tcp://10.0.0.5:8786"``.
+
+    Raises
+    ------
+    InvalidArgumentError
+        Both given, ``workers`` < 1 or not an integer, an empty address, or
+        Dask not installed (``pip install 'riskdesign[dask]'``).
+
+    Examples
+    --------
+    >>> from riskdesign.app.execution import Execution
+    >>> Execution().embedded, Execution(workers=2).embedded
+    (True, False)
+    >>> Execution(workers=0)
+    Traceback (most recent call last):
+    ...
+    riskdesign.errors.InvalidArgumentError: --workers: expected an integer >= 1, got 0
+    """
+
+    workers: int | None = None
+    scheduler: str | None = None
+
+    def __post_init__(self):
+        if self.workers is not None and self.scheduler is not None:
+            raise InvalidArgumentError("--workers, --scheduler: expected at most one of them, got both")
+        if self.workers is not None and (isinstance(self.workers, bool) or not isinstance(self.workers, int)
+                                         or self.workers < 1):
+            raise InvalidArgumentError(f"--workers: expected an integer >= 1, got {self.workers!r}")
+        if self.scheduler is not None and (not isinstance(self.scheduler, str) or not self.scheduler.strip()):
+            raise InvalidArgumentError(f"--scheduler: expected a scheduler address such as tcp://host:8786, got "
+                                       f"{self.scheduler!r}")
+        if not self.embedded and not dask_available():
+            flag = "--workers" if self.workers is not None else "--scheduler"
+            raise InvalidArgumentError(f"{flag}: needs Dask, which is not installed; pip install 'riskdesign[dask]' "
+                                       "(or run without the flag: in-process)")
+
+    @property
+    def embedded(self) -> bool:
+        """True for the in-process default."""
+        return self.workers is None and self.scheduler is None
+
+    def describe(self) -> str:
+        """One phrase for logs and ``run.json``: ``in-process``, ``2 local workers``, ``scheduler tcp://...``."""
+        if self.embedded:
+            return "in-process"
+        if self.workers is not None:
+            return f"{self.workers} local worker{'s' if self.workers != 1 else ''}"
+        return f"scheduler {self.scheduler}"
+
+
+EMBEDDED = Execution()
+#: seconds to wait for an existing scheduler (``--scheduler``) to answer
+CONNECT_TIMEOUT = 20
+
+
+class Outcome(NamedTuple):
+    """One finished unit: its position in the submitted list, its result, or the error line (then ``result`` is None)."""
+
+    index: int
+    result: Any
+    error: str | None
+
+
+def _active_cache() -> str | None:
+    """The compilation cache this process uses (set by the runner or the user), else the CLI default."""
+    import jax
+
+    return jax.config.jax_compilation_cache_dir or cache_directory()
+
+
+def _on_worker(function: Callable, argument, cache: str | None):
+    """What a worker runs: the client's compilation cache and float64 first, then the unit."""
+    from .._config import ensure_float64
+
+    enable_compilation_cache(cache or "")
+    ensure_float64()
+    return function(argument)
+
+
+def _error_line(exc: BaseException) -> str:
+    return " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
+
+
+class Pool:
+    """Runs units of work for one run; a context manager that stops what it started.
+
+    Examples
+    --------
+    >>> from riskdesign.app.execution import Pool
+    >>> with Pool() as pool:
+    ...     sorted(o.result for o in pool.map(abs, [-2, 1]))
+    [1, 2]
+    """
+
+    def __init__(self, execution: Execution | None = None):
+        self.execution = EMBEDDED if execution is None else execution
+        self._cluster = None
+        self._client = None
+
+    def __enter__(self) -> "Pool":
+        if self.execution.scheduler is not None:
+            self.client()  # an unreachable scheduler fails here, before the run writes anything
+        return self
+
+    def __exit__(self, *exc) -> bool:
+        self.close()
+        return False
+
+    def close(self) -> None:
+        """Disconnect from the scheduler; stop the local cluster if this pool started it."""
+        client, cluster, self._client, self._cluster = self._client, self._cluster, None, None
+        for thing in (client, cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except Exception:  # pragma: no cover - shutting down: nothing left to save
+                    pass
+
+    def map(self, function: Callable[[Any], Any], arguments: Sequence) -> Iterator[Outcome]:
+        """``function(argument)`` for every argument; yield an :class:`Outcome` as each one finishes.
+
+        In-process the order is the submission order; on workers it is the
+        order of completion.  An ``Exception`` of one unit becomes its
+        outcome's ``error`` (the others keep running); Ctrl-C propagates.
+        """
+        arguments = list(arguments)
+        if self.execution.embedded or (self.execution.workers is not None and len(arguments) <= 1
+                                       and self._client is None):
+            yield from self._serial(function, arguments)
+            return
+        yield from self._distributed(function, arguments)
+
+    @staticmethod
+    def _serial(function, arguments) -> Iterator[Outcome]:
+        for index, argument in enumerate(arguments):
+            try:
+                result = function(argument)
+            except Exception as exc:  # noqa: BLE001 - reported with the unit's key; the others go on
+                logging.getLogger("riskdesign").debug("unit %d failed:\n%s", index, traceback.format_exc())
+                yield Outcome(index, None, _error_line(exc))
+                continue
+            yield Outcome(index, result, None)
+
+    def client(self):
+        """The Dask client (started on first use)."""
+        if self._client is not None:
+            return self._client
+        from distributed import Client, LocalCluster
+
+        if self.execution.scheduler is not None:
+            try:
+                self._client = Client(self.execution.scheduler, set_as_default=False, timeout=CONNECT_TIMEOUT)
+            except (OSError, ValueError, TypeError) as exc:  # timeouts are OSErrors; bad addresses ValueErrors
+                raise InvalidArgumentError(f"--scheduler: cannot connect to {self.execution.scheduler!r}: "
+                                           f"{_error_line(exc)}") from None
+        else:
+            # one thread per worker: the units are single-threaded NumPy/XLA programs, and threads of one
+            # worker would share its GIL; dashboard off (no port to allocate), quiet logs
+            self._cluster = LocalCluster(n_workers=self.execution.workers, threads_per_worker=1, processes=True,
+                                         dashboard_address=None, silence_logs=logging.ERROR,
+                                         scheduler_kwargs={"dashboard_address": ":0"})  # its HTTP server: any port
+            self._client = Client(self._cluster, set_as_default=False)
+        return self._client
+
+    def _distributed(self, function, arguments) -> Iterator[Outcome]:
+        from distributed import as_completed
+
+        client = self.client()
+        run = secrets.token_hex(4)  # unique task keys: an existing cluster may still hold another run's
+        cache = _active_cache()
+        futures = {}
+        for index, argument in enumerate(arguments):
+            future = client.submit(_on_worker, function, argument, cache, key=f"riskdesign-{run}-{index}", pure=False)
+            futures[future] = index
+        try:
+            for future in as_completed(list(futures), loop=client.loop):
+                index = futures.pop(future)
+                if future.status == "error":
+                    outcome = Outcome(index, None, _error_line(future.exception()))
+                else:
+                    outcome = Outcome(index, future.result(), None)
+                future.release()  # the result is the caller's now: free the worker's memory
+                yield outcome
+        finally:
+            for future in futures:  # Ctrl-C or an error of the caller: cancel what has not finished
+                future.cancel()

@@ -1,0 +1,253 @@
+"""The execution layer (issue 14): in-process default, local Dask workers, same answers, nothing lost.
+
+Cluster tests use :class:`distributed.LocalCluster` on localhost only.  The
+work functions of the fault tests are defined here and shipped to the
+workers by value (``cloudpickle.register_pickle_by_value``): the workers do
+not import the test module.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+
+from riskdesign.app import execution as ex
+from riskdesign.app import run_folder as rf
+from riskdesign.app.runner import run_experiment
+from riskdesign.errors import InvalidArgumentError, TaskError
+
+distributed = pytest.importorskip("distributed", reason="Dask is the riskdesign[dask] extra (in the test extra)")
+import cloudpickle  # noqa: E402  (a dependency of distributed)
+
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+SWEEP = {"experiment": "sweep", "platoon": {"n": 6, "g": 1.0, "tau": 0.1, "d": 1.0, "beta": 2.0},
+         "graph": {"kind": "complete"}, "sweep": {"parameter": "scale", "values": [0.5, 1.0, 1.5, 2.0, 2.5, 3.0]},
+         "output": {"figures": False, "graphml": False}}
+
+
+def _square(x):
+    return x * x
+
+
+def _fail_on_three(x):
+    if x == 3:
+        raise ValueError("three is not allowed")
+    return x * x
+
+
+def _die_once(argument):
+    """Kill this worker (SIGKILL) the first time it sees the value 2; the retried task then succeeds."""
+    marker, value = argument
+    if value == 2 and not os.path.exists(marker):
+        pathlib.Path(marker).write_text("died")
+        os.kill(os.getpid(), signal.SIGKILL)
+    return value * value
+
+
+def _points(folder) -> dict:
+    return {p.name: p.read_bytes() for p in sorted((pathlib.Path(folder) / rf.UNITS_DIR).glob("*.json"))}
+
+
+@pytest.fixture(scope="module")
+def pool():
+    with ex.Pool(ex.Execution(workers=2)) as shared:
+        shared.client()  # start the cluster once for the module
+        yield shared
+
+
+# ---------------------------------------------------------------------------------------- flags
+@pytest.mark.parametrize("kwargs, match", [
+    ({"workers": 0}, r"--workers: expected an integer >= 1, got 0"),
+    ({"workers": 1.5}, r"--workers: expected an integer >= 1, got 1.5"),
+    ({"workers": True}, r"--workers: expected an integer >= 1, got True"),
+    ({"workers": 2, "scheduler": "tcp://x:1"}, r"--workers, --scheduler: expected at most one of them"),
+    ({"scheduler": " "}, r"--scheduler: expected a scheduler address"),
+])
+def test_bad_execution_flags_are_named(kwargs, match):
+    with pytest.raises(InvalidArgumentError, match=match):
+        ex.Execution(**kwargs)
+
+
+def test_missing_dask_is_a_clear_error(monkeypatch):
+    monkeypatch.setattr(ex, "dask_available", lambda: False)
+    with pytest.raises(InvalidArgumentError, match=r"--workers: needs Dask.*pip install 'riskdesign\[dask\]'"):
+        ex.Execution(workers=2)
+    assert ex.Execution().embedded  # the default never needs Dask
+
+
+def test_unreachable_scheduler_fails_before_anything_is_written(tmp_path, monkeypatch):
+    monkeypatch.setattr(ex, "CONNECT_TIMEOUT", 1)
+    with pytest.raises(InvalidArgumentError, match=r"--scheduler: cannot connect to 'tcp://127.0.0.1:9'"):
+        run_experiment(SWEEP, tmp_path / "out", execution=ex.Execution(scheduler="tcp://127.0.0.1:9"))
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_flags_reach_the_run(tmp_path, capsys):
+    from riskdesign.app.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "cfg.yaml", "--out", str(tmp_path / "o"), "--workers", "0"])
+    assert exit_info.value.code == 2
+    assert "riskdesign: error: --workers: expected an integer >= 1, got 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--out", str(tmp_path / "o"), "--workers", "2", "--scheduler", "tcp://h:1"])
+    assert "not allowed with argument" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------- seeds
+def test_task_seed_depends_on_seed_and_key_only():
+    seeds = {ex.task_seed(0, f"point_{i}") for i in range(1000)}
+    assert len(seeds) == 1000  # no collisions among a study's keys
+    assert ex.task_seed(0, "a") == ex.task_seed(0, "a") != ex.task_seed(1, "a")
+    assert all(0 <= s < 2 ** 31 for s in seeds)
+
+
+def test_study_units_record_their_seed():
+    from riskdesign.app.config import validate
+    from riskdesign.app.kinds.study import study_units
+
+    cfg = validate({"experiment": "study", "seed": 7, "platoon": {"n": 4, "g": 1.0, "tau": 0.1, "d": 1.0, "beta": 2.0},
+                    "study": {"n": [3, 4], "tau": [0.1], "family": ["path"]}})
+    units = study_units(cfg)
+    assert [u.argument["seed"] for u in units] == [ex.task_seed(7, f"n={n} tau=0.1 family=path") for n in (3, 4)]
+    assert units[0].argument["seed"] != study_units({**cfg, "seed": 8})[0].argument["seed"]
+    quiet = {**cfg, "design": dict(cfg["design"], progress=False)}  # what --quiet runs with
+    assert [u.key for u in study_units(quiet)] == [u.key for u in units]
+
+
+# ---------------------------------------------------------------------------------------- in-process
+def test_embedded_pool_runs_in_order_and_reports_errors():
+    with ex.Pool() as pool:
+        outcomes = list(pool.map(_fail_on_three, [1, 2, 3, 4]))
+    assert [o.index for o in outcomes] == [0, 1, 2, 3]
+    assert [o.result for o in outcomes] == [1, 4, None, 16]
+    assert outcomes[2].error == "ValueError: three is not allowed"
+
+
+def test_one_pending_unit_does_not_start_a_cluster():
+    with ex.Pool(ex.Execution(workers=2)) as pool:
+        assert [o.result for o in pool.map(_square, [3])] == [9]
+        assert pool._client is None  # the 1-unit run stays in-process: no cluster start-up
+
+
+def test_failed_units_are_named_and_the_others_kept(tmp_path):
+    units = [rf.Unit(f"u{i}", f"k{i}", i) for i in range(5)]
+    with pytest.raises(TaskError, match=r"1 of 5 items failed: u3 \(ValueError: three is not allowed\)\. The 4 "
+                                         r"finished are kept in .*--resume") as info:
+        rf.run_units(tmp_path, units, _fail_on_three, what="items")
+    assert info.value.failed == {"u3": "ValueError: three is not allowed"}
+    assert sorted(_points(tmp_path)) == ["u0.json", "u1.json", "u2.json", "u4.json"]
+    # the rerun computes only the failed unit
+    seen = []
+    assert rf.run_units(tmp_path, units, lambda x: seen.append(x) or x * x) == [0, 1, 4, 9, 16]
+    assert seen == [3]
+
+
+def test_failed_units_are_listed_in_run_json(tmp_path):
+    def work():
+        rf.run_units(tmp_path, [rf.Unit("u3", "k", 3)], _fail_on_three)
+
+    with pytest.raises(TaskError):
+        rf.record(tmp_path, {"status": "running", "config_hash": "h"}, work, lambda exc: "")
+    state = json.loads((tmp_path / rf.STATE_FILE).read_text())
+    assert state["status"] == "failed" and state["failed_units"] == {"u3": "ValueError: three is not allowed"}
+
+
+# ---------------------------------------------------------------------------------------- cluster
+def test_local_cluster_maps_every_unit(pool):
+    outcomes = list(pool.map(_fail_on_three, list(range(8))))
+    assert sorted(o.index for o in outcomes) == list(range(8))
+    by_index = {o.index: o for o in outcomes}
+    assert by_index[3].error == "ValueError: three is not allowed"
+    assert [by_index[i].result for i in range(8) if i != 3] == [i * i for i in range(8) if i != 3]
+
+
+def test_killed_worker_task_is_retried(pool, tmp_path):
+    marker = str(tmp_path / "died")
+    units = [rf.Unit(f"u{i}", f"k{i}", (marker, i)) for i in range(6)]
+    results = rf.run_units(tmp_path / "run", units, _die_once, pool=pool)
+    assert pathlib.Path(marker).exists()  # a worker really died ...
+    assert results == [i * i for i in range(6)]  # ... and its unit was rescheduled on a live one
+
+
+def test_sweep_is_identical_serial_and_on_workers(tmp_path, pool):
+    serial = run_experiment(SWEEP, tmp_path / "serial", quiet=True)
+    workers = run_experiment(SWEEP, tmp_path / "workers", quiet=True, execution=ex.Execution(workers=2))
+    assert serial == workers
+    assert _points(tmp_path / "serial") == _points(tmp_path / "workers")  # bitwise, file by file
+    assert (tmp_path / "serial" / "sweep.csv").read_bytes() == (tmp_path / "workers" / "sweep.csv").read_bytes()
+    assert json.loads((tmp_path / "workers" / rf.STATE_FILE).read_text())["execution"] == "2 local workers"
+
+
+def test_study_is_identical_serial_and_on_workers(tmp_path):
+    config = {"experiment": "study", "seed": 3, "platoon": {"n": 4, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.0},
+              "graph": {"k": 0.5}, "design": {"n_starts": 2},
+              "study": {"n": [4], "tau": [0.1, 0.15], "family": ["path"]}, "output": {"figures": False}}
+    serial = run_experiment(config, tmp_path / "serial", quiet=True)
+    run_experiment(config, tmp_path / "workers", quiet=True, execution=ex.Execution(workers=2))
+    strip = {}
+    for name in ("serial", "workers"):
+        rows = json.loads((tmp_path / name / "results.json").read_text())["rows"]
+        strip[name] = [{k: v for k, v in row.items() if k != "seconds"} for row in rows]
+    assert strip["serial"] == strip["workers"]  # designs, seeds, flags: identical (timings differ)
+    assert serial["converged_points"] == 2
+
+
+def test_reproduce_on_workers_gives_the_same_report(tmp_path):
+    from riskdesign.app.reproduce import reproduce
+    import yaml
+
+    configs = tmp_path / "configs"
+    configs.mkdir()
+    for rank, values in ((1, [0.5, 1.0]), (2, [1.5, 2.0])):
+        (configs / f"0{rank}_s.yaml").write_text(yaml.safe_dump(dict(SWEEP, sweep={"parameter": "scale", "values": values})))
+    serial = reproduce(tmp_path / "serial", config_dir=configs, quiet=True)
+    workers = reproduce(tmp_path / "workers", config_dir=configs, quiet=True, execution=ex.Execution(workers=2))
+    assert [e["directory"] for e in workers["experiments"]] == ["01_s", "02_s"]  # config order, whatever finished first
+    assert not workers["failed"]
+    for name in ("01_s", "02_s"):
+        assert _points(tmp_path / "serial" / name) == _points(tmp_path / "workers" / name)
+    assert serial["claims"] == workers["claims"]
+
+
+_CLIENT = textwrap.dedent("""
+    import sys
+    from riskdesign.app.execution import Execution
+    from riskdesign.app.runner import run_experiment
+    config = {config!r}
+    if __name__ == "__main__":  # worker processes are spawned: they import this file again
+        run_experiment(config, sys.argv[1], quiet=True, execution=Execution(workers=2))
+""")
+
+
+def test_killed_client_resumes_from_finished_units(tmp_path):
+    config = dict(SWEEP, platoon=dict(SWEEP["platoon"], n=12),
+                  sweep={"parameter": "scale", "values": [0.2 + 0.01 * i for i in range(300)]})
+    script = tmp_path / "client.py"
+    script.write_text(_CLIENT.format(config=config))
+    out = tmp_path / "run"
+    child = subprocess.Popen([sys.executable, str(script), str(out)], start_new_session=True,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 180
+        while len(list((out / rf.UNITS_DIR).glob("*.json"))) < 30 and child.poll() is None:
+            assert time.monotonic() < deadline, "no unit finished in 180 s"
+            time.sleep(0.05)
+    finally:
+        os.killpg(child.pid, signal.SIGKILL)  # the client and its local cluster, without any cleanup
+        child.wait()
+    kept = _points(out)
+    assert 30 <= len(kept) < 300, f"{len(kept)} units kept"  # killed mid-run, finished units on disk
+    resumed = run_experiment(config, out, quiet=True, resume=True)
+    assert resumed["points"] == 300
+    run_experiment(config, tmp_path / "serial", quiet=True)
+    assert _points(out) == _points(tmp_path / "serial")  # the killed run's units are exactly the serial ones
