@@ -251,3 +251,29 @@ def test_killed_client_resumes_from_finished_units(tmp_path):
     assert resumed["points"] == 300
     run_experiment(config, tmp_path / "serial", quiet=True)
     assert _points(out) == _points(tmp_path / "serial")  # the killed run's units are exactly the serial ones
+
+
+# a 3 s horizon leaves too few batches for some confidence intervals (NaN, with NumPy's warning): the test is
+# about where the batches run, not their statistics
+@pytest.mark.filterwarnings("ignore:Degrees of freedom:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
+def test_monte_carlo_batches_are_identical_serial_and_on_workers(tmp_path):
+    config = {"experiment": "simulate", "seed": 2,
+              "platoon": {"n": 6, "g": 2.0, "tau": 0.07, "d": 1.0, "beta": 1 / 3},
+              "risk": {"c": 1.0, "eps_collision": 0.01}, "graph": {"kind": "random", "p": 0.7},
+              "simulation": {"r_tau0": [1.0], "r_delay": [1.0], "t_figure": 0.5, "dt_figure": 0.01, "n_paths": 4,
+                             "t_end": 3.0, "burn_in": 0.5, "dt": 0.01, "dt_list": [0.035, 0.0175, 0.00875],
+                             "coarse_dt": 0.035},
+              "output": {"figures": False}}
+    run_experiment(config, tmp_path / "serial", quiet=True)
+    run_experiment(config, tmp_path / "workers", quiet=True, execution=ex.Execution(workers=2))
+    batches = _points(tmp_path / "serial")
+    assert sorted(batches) == [f"mc_{i:02d}.json" for i in range(5)]  # the five validation configurations
+    strip = {}
+    for name in ("serial", "workers"):
+        strip[name] = {}
+        for file, data in _points(tmp_path / name).items():
+            row = json.loads(data)["result"]
+            row.pop("seconds")
+            strip[name][file] = row
+    assert strip["serial"] == strip["workers"]  # every statistic of every batch, to the last bit
+    assert [strip["serial"][f"mc_{i:02d}.json"]["seed"] for i in range(5)] == [2, 3, 4, 5, 6]

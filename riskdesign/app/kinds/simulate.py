@@ -35,7 +35,8 @@ from riskdesign.app.kinds.paper import Record, fmt, new_figure
 from riskdesign.app.config import Field
 from riskdesign.app.runner import build_graph
 
-__all__ = ["run", "check", "SECTIONS", "settings", "example1_weights", "figure_simulation1", "validation_table", "dt_convergence"]
+__all__ = ["run", "check", "SECTIONS", "settings", "example1_weights", "figure_simulation1", "validation_table",
+           "validation_row", "dt_convergence", "finished_units"]
 
 F = Field
 _POS = dict(low=0.0, low_open=True)
@@ -152,33 +153,65 @@ def _validation_configs(cfg):
     }
 
 
-def validation_table(cfg):
-    """Rows: config, dt, max |emp/theory - 1|, max |emp/discrete - 1|, CI coverage counts, seconds."""
+def validation_row(cfg, item) -> dict:
+    """One Monte Carlo batch (a unit of work): simulate one validation configuration, compare with both theories.
+
+    ``item`` is (index, name) of :func:`_validation_configs`; the batch's seed
+    is the config's seed plus its index, wherever it runs.
+    """
+    import scipy.stats
+
+    index, name = item
+    w, g, tau, beta, dt = _validation_configs(cfg)[name]
     v = cfg["validation"]
-    rows = []
-    for seed, (name, (w, g, tau, beta, dt)) in enumerate(_validation_configs(cfg).items()):
-        theory = np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta))
-        disc = rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=dt)
-        t0 = time.perf_counter()
-        res = rd.simulate(w, g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=dt,
-                          n_paths=v["n_paths"], seed=cfg["seed"] + seed, burn_in=v["burn_in"],
-                          c=1.0 / (1 - 1.6 * float(np.median(disc))))
-        took = time.perf_counter() - t0
-        est = rd.empirical_sigma(res, level=0.99)
-        frac = rd.empirical_fraction(res, event="collision", level=0.99)
-        p_gauss = __import__("scipy.stats").stats.norm.cdf((cfg["d"] / res.params["c"] - cfg["d"]) / disc)
-        rows.append(dict(
-            config=name, dt=dt, sigma_range=(float(theory.min()), float(theory.max())),
-            rel_err_theory=float(np.max(np.abs(est.estimate / theory - 1))),
-            rel_err_discrete=float(np.max(np.abs(est.estimate / disc - 1))),
-            bias_discrete=float(np.max(np.abs(disc / theory - 1))),
-            ci_halfwidth=float(np.max((est.upper - est.lower) / 2 / est.estimate)),
-            in_ci_theory=int(np.sum((est.lower <= theory) & (theory <= est.upper))),
-            in_ci_discrete=int(np.sum((est.lower <= disc) & (disc <= est.upper))),
-            frac_in_ci=int(np.sum((frac.lower <= p_gauss) & (p_gauss <= frac.upper))),
-            p_collision=(float(p_gauss.min()), float(p_gauss.max())),
-            gaps=len(theory), seconds=took))
-    return rows
+    theory = np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta))
+    disc = rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=dt)
+    t0 = time.perf_counter()
+    res = rd.simulate(w, g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=dt,
+                      n_paths=v["n_paths"], seed=cfg["seed"] + index, burn_in=v["burn_in"],
+                      c=1.0 / (1 - 1.6 * float(np.median(disc))))
+    took = time.perf_counter() - t0
+    est = rd.empirical_sigma(res, level=0.99)
+    frac = rd.empirical_fraction(res, event="collision", level=0.99)
+    p_gauss = scipy.stats.norm.cdf((cfg["d"] / res.params["c"] - cfg["d"]) / disc)
+    return dict(
+        config=name, dt=dt, sigma_range=[float(theory.min()), float(theory.max())],
+        rel_err_theory=float(np.max(np.abs(est.estimate / theory - 1))),
+        rel_err_discrete=float(np.max(np.abs(est.estimate / disc - 1))),
+        bias_discrete=float(np.max(np.abs(disc / theory - 1))),
+        ci_halfwidth=float(np.max((est.upper - est.lower) / 2 / est.estimate)),
+        in_ci_theory=int(np.sum((est.lower <= theory) & (theory <= est.upper))),
+        in_ci_discrete=int(np.sum((est.lower <= disc) & (disc <= est.upper))),
+        frac_in_ci=int(np.sum((frac.lower <= p_gauss) & (p_gauss <= frac.upper))),
+        p_collision=[float(p_gauss.min()), float(p_gauss.max())],
+        gaps=len(theory), seconds=took, seed=cfg["seed"] + index)
+
+
+def validation_table(cfg, *, out_dir=None, pool=None):
+    """Rows: config, dt, max |emp/theory - 1|, max |emp/discrete - 1|, CI coverage counts, seconds, seed.
+
+    Each configuration is one Monte Carlo batch (:func:`validation_row`), run
+    on ``pool`` (default: in this process); with ``out_dir`` every finished
+    batch is kept in ``out_dir/points/mc_<i>.json`` (resumable).
+    """
+    import functools
+
+    from riskdesign.app.execution import Pool
+    from riskdesign.app.run_folder import Unit, fingerprint, run_units
+
+    items = list(enumerate(_validation_configs(cfg)))
+    work = functools.partial(validation_row, cfg)
+    if out_dir is None:
+        with Pool() as own:
+            pool = pool or own
+            outcomes = sorted(pool.map(work, items))
+        for outcome in outcomes:
+            if outcome.error is not None:
+                raise RuntimeError(f"Monte Carlo batch {items[outcome.index][1]!r}: {outcome.error}")
+        return [o.result for o in outcomes]
+    base = fingerprint(cfg)
+    units = [Unit(f"mc_{i:02d}", fingerprint({"config": base, "batch": name}), (i, name)) for i, name in items]
+    return run_units(out_dir, units, work, pool=pool, what="Monte Carlo batches")
 
 
 def dt_convergence(cfg):
@@ -210,8 +243,20 @@ def dt_convergence(cfg):
     return dict(dt=dts.tolist(), bias=bias.tolist(), local_orders=local.tolist(), order=order, coarse=coarse)
 
 
-def run(config: dict, out_dir, *, quiet: bool = False) -> dict:
-    """Run the ``simulate`` experiment on a validated config; write figure, tables and claims to ``out_dir``."""
+def finished_units(config, out_dir) -> tuple:
+    """(finished Monte Carlo batches on disk, batches of the validation, noun) for the interruption message."""
+    from riskdesign.app.run_folder import count_units
+
+    total = len(_validation_configs(settings(config)))
+    return min(count_units(out_dir, "mc_*.json"), total), total, "Monte Carlo batches"
+
+
+def run(config: dict, out_dir, *, quiet: bool = False, pool=None) -> dict:
+    """Run the ``simulate`` experiment on a validated config; write figure, tables and claims to ``out_dir``.
+
+    The validation's Monte Carlo batches run on ``pool`` (``--workers`` /
+    ``--scheduler``) and are kept in ``out_dir/points`` as they finish.
+    """
     cfg = settings(config)
     rec = Record(out_dir, "simulate")
     fig, panels = figure_simulation1(cfg)
@@ -220,7 +265,7 @@ def run(config: dict, out_dir, *, quiet: bool = False) -> dict:
                f"{cfg['dt_figure']}) from the initial 0.6; band d ± √2 κ_ε σ_5 (ε = {cfg['eps']}).")
     rec.data["figure_panels"] = panels
     if cfg["run_validation"]:
-        rows = validation_table(cfg)
+        rows = validation_table(cfg, out_dir=out_dir, pool=pool)
         rec.data["validation"] = rows
         for row in rows:
             ok = row["in_ci_discrete"] == row["gaps"] and row["rel_err_discrete"] < 0.02
