@@ -1,6 +1,8 @@
 """The execution layer (issue 14): in-process default, local Dask workers, same answers, nothing lost.
 
 Cluster tests use :class:`distributed.LocalCluster` on localhost only.  The
+longer ones (study, Monte Carlo and reproduction identity, the killed client)
+are ``slow``: CI runs them in its job 4.  The
 work functions of the fault tests are defined here and shipped to the
 workers by value (``cloudpickle.register_pickle_by_value``): the workers do
 not import the test module.
@@ -188,6 +190,7 @@ def test_sweep_is_identical_serial_and_on_workers(tmp_path, pool):
     assert json.loads((tmp_path / "workers" / rf.STATE_FILE).read_text())["execution"] == "2 local workers"
 
 
+@pytest.mark.slow  # CI job 4 runs it (.ci/run)
 def test_study_is_identical_serial_and_on_workers(tmp_path):
     config = {"experiment": "study", "seed": 3, "platoon": {"n": 4, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.0},
               "graph": {"k": 0.5}, "design": {"n_starts": 2},
@@ -202,6 +205,7 @@ def test_study_is_identical_serial_and_on_workers(tmp_path):
     assert serial["converged_points"] == 2
 
 
+@pytest.mark.slow  # CI job 4 runs it (.ci/run)
 def test_reproduce_on_workers_gives_the_same_report(tmp_path):
     from riskdesign.app.reproduce import reproduce
     import yaml
@@ -229,6 +233,7 @@ _CLIENT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow  # CI job 4 runs it (.ci/run)
 def test_killed_client_resumes_from_finished_units(tmp_path):
     config = dict(SWEEP, platoon=dict(SWEEP["platoon"], n=12),
                   sweep={"parameter": "scale", "values": [0.2 + 0.01 * i for i in range(300)]})
@@ -256,6 +261,7 @@ def test_killed_client_resumes_from_finished_units(tmp_path):
 # a 3 s horizon leaves too few batches for some confidence intervals (NaN, with NumPy's warning): the test is
 # about where the batches run, not their statistics
 @pytest.mark.filterwarnings("ignore:Degrees of freedom:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
+@pytest.mark.slow  # CI job 4 runs it (.ci/run)
 def test_monte_carlo_batches_are_identical_serial_and_on_workers(tmp_path):
     config = {"experiment": "simulate", "seed": 2,
               "platoon": {"n": 6, "g": 2.0, "tau": 0.07, "d": 1.0, "beta": 1 / 3},
