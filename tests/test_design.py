@@ -316,6 +316,31 @@ def test_common_gain_lands_at_the_interior_optimum_of_a_dense_scan():
     assert res.converged and abs(r - best) <= 2e-3
 
 
+@pytest.mark.parametrize("family", ["path", "range-2"])
+def test_one_common_gain_and_beta_match_an_independent_optimiser(family):
+    """parametrization="scale" (one gain on the pattern's links, and β; the O(n³) directional Jacobian) against
+    scipy Nelder–Mead on max_i rd.sigma(r W0, β) from several starts (inf outside S)."""
+    import scipy.optimize
+
+    n, tau, g = 12, 0.1, 1.5
+    unit = rd.topologies.communication_range(n, 1 if family == "path" else 2).astype(float)
+    res = rd.optimize(0.5 * unit, rd.Platoon(g=g, tau=tau, d=0.5), beta0=2.0, allowed=unit > 0,
+                      constraints=rd.DesignConstraints(parametrization="scale"))
+
+    def worst(x):
+        value = float(np.max(rd.sigma(np.exp(x[0]) * unit, g=g, tau=tau, beta=float(np.exp(x[1])))))
+        return value if np.isfinite(value) else 1e9
+
+    best = min((scipy.optimize.minimize(worst, np.log(x0), method="Nelder-Mead",
+                                        options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 4000})
+                for x0 in ([0.5, 2.0], [1.0, 3.0], [0.3, 1.5])), key=lambda r: r.fun)
+    assert res.converged
+    assert float(res.sigma.max()) <= best.fun * (1 + 1e-7)
+    assert float(res.sigma.max()) == pytest.approx(best.fun, rel=1e-6)
+    r = res.weights[unit > 0]
+    assert np.ptp(r) == 0  # one common gain
+
+
 # ----------------------------------------------------------------------------- errors
 @pytest.mark.parametrize("kwargs, error, match", [
     (dict(objective="max_collision"), InvalidArgumentError, r"collision: expected a riskdesign.Collision\(...\)"),

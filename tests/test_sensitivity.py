@@ -54,6 +54,26 @@ def test_sigma_jacobian_matches_finite_differences(name, tau):
     assert np.max(np.abs(exact - fd)) <= 1e-7 * np.max(np.abs(fd))
 
 
+@pytest.mark.parametrize("tau", [TAU, 0.0])
+@pytest.mark.parametrize("name", list(GRAPHS))
+def test_directional_derivative_matches_finite_differences_along_the_direction(name, tau):
+    """One-gain designs: dσ/dt along k = k0 + t d (O(n³)) against central differences of the public rd.sigma."""
+    w = GRAPHS[name]()
+    rows, cols = np.nonzero(np.triu(w, 1))
+    direction = np.random.default_rng(4).uniform(0.2, 1.0, rows.size) * w[rows, cols]  # not along w itself
+    md = S.modes(w[rows, cols], rows, cols, w.shape[0])
+    phi, dphi_dlam, _ = S.mode_functions(md.lam, BETA, tau, delayed=tau > 0)
+    sigma = S.gap_sigma_from(md, phi, G)
+    exact = np.asarray(S.gap_sigma_directional(md, rows, cols, direction, G, sigma, phi, dphi_dlam))
+    d = np.zeros_like(w)
+    d[rows, cols] = direction
+    d = d + d.T
+    h = 1e-6
+    fd = (np.asarray(rd.sigma(w + h * d, g=G, tau=tau, beta=BETA))
+          - np.asarray(rd.sigma(w - h * d, g=G, tau=tau, beta=BETA))) / (2 * h)
+    assert np.max(np.abs(exact - fd)) <= 1e-7 * np.max(np.abs(fd))
+
+
 def test_jacobian_is_zero_off_the_links_and_inf_outside_s():
     w = np.asarray(rd.topologies.path(5, 2.0))
     _, dw, _ = S.sigma_jacobian(w, g=G, tau=TAU, beta=BETA)

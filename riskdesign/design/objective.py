@@ -57,6 +57,7 @@ import numpy as np
 
 from ..kernel.stability import max_stable_s1, max_stable_s1_derivatives
 from ..model.sensitivity import (effective_resistance_and_gradient, gap_sigma, gap_sigma_derivatives,
+                                 gap_sigma_directional,
                                  gap_sigma_from, lagrangian_hessian, lambda_max_bound, mode_functions,
                                  mode_functions2, mode_values, modes)
 from .solver import NLP
@@ -303,10 +304,40 @@ def _link_map(lay: Layout, p):
     return jnp.concatenate([top, beta_row], axis=0)
 
 
+def _one_gain_jacobian(cache: _Cache, lay: Layout, p, kernel):
+    """:func:`_feature_jacobian` of the one-gain layout: every link derivative along k0 only (O(n³), not O(n⁴)).
+
+    ``k = z_k k0``, so each feature's derivative in z_k is its link gradient
+    dotted with k0; σ's comes from :func:`gap_sigma_directional` without the
+    full (n-1, m) Jacobian.
+    """
+    k0, sigma = p["k0"], cache.features[:lay.n - 1]
+    dsig_dz = gap_sigma_directional(cache.md, p["rows"], p["cols"], k0, p["g"], sigma, cache.phi, kernel[1])
+    dsig_dbeta = p["g"]**2 / (2.0 * sigma) * (cache.md.u**2 @ kernel[2])
+    vehicle = jax.ops.segment_sum(k0, p["rows"], lay.n) + jax.ops.segment_sum(k0, p["cols"], lay.n)
+    zero_n = jnp.zeros((lay.n, 1))
+    on_zb = jnp.concatenate([                                             # columns: z_k, β
+        jnp.stack([dsig_dz, dsig_dbeta], axis=1),
+        jnp.array([[cache.dlam_bound @ k0, 0.0], [cache.dxi @ k0, 0.0]]),
+        jnp.concatenate([vehicle[:, None], zero_n], axis=1),
+        jnp.array([[jnp.sum(k0), 0.0], [p["rho_links"] @ k0, 0.0], [0.0, 1.0],
+                   [0.0, p["tau"] * cache.bound[1]]]),
+    ], axis=0)
+    n_b, n_t = int(lay.free_beta), len(lay.max_terms)
+    to_z = jnp.zeros((2, lay.n_vars)).at[0, 0].set(1.0)
+    if lay.free_beta:
+        to_z = to_z.at[1, 1].set(p["beta_scale"])
+    dt = jnp.zeros((n_t, lay.n_vars)).at[:, lay.n_vars - n_t:].set(jnp.eye(n_t))
+    del n_b
+    return jnp.concatenate([on_zb @ to_z, dt], axis=0), (None, dsig_dbeta, kernel, None)
+
+
 def _feature_jacobian(cache: _Cache, lay: Layout, p):
     """∂(flat features)/∂z, ∂σ/∂(k, β) and the kernel's derivatives (both reused by the Hessian)."""
     functions = mode_functions2 if lay.exact_hessian else mode_functions
     kernel = functions(cache.md.lam, cache.beta, p["tau"], method=lay.method, delayed=lay.delayed)
+    if lay.scale and not lay.exact_hessian and not lay.velocity:
+        return _one_gain_jacobian(cache, lay, p, kernel)
     phi, dphi_dlam, dphi_dbeta = cache.phi, kernel[1], kernel[2]
     sigma = cache.features[:lay.n - 1]
     dsig_dk, dsig_dbeta = gap_sigma_derivatives(cache.md, p["rows"], p["cols"], p["g"], sigma,

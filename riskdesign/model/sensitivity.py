@@ -207,6 +207,22 @@ def gap_sigma_derivatives(md: Modes, rows, cols, g, sigma, phi, dphi_dlam, dphi_
     return half[:, None] * forms, half * (md.u**2 @ dphi_dbeta)
 
 
+def gap_sigma_directional(md: Modes, rows, cols, direction, g, sigma, phi, dphi_dlam):
+    r"""∂σ/∂t (n-1,) along the link-weight direction ``direction`` (m,): :math:`k = k_0 + t\,d`, in O(n³).
+
+    Daleckii–Krein along one direction: with :math:`\hat L = Q^T L(d) Q`
+    (``L(d)`` the Laplacian of the direction's weights) and Φ the divided
+    differences of φ,
+    :math:`\partial\sigma_i^2/\partial t = g^2 \sum_{jl} u_{ij}u_{il}\Phi_{jl}\hat L_{jl}`.
+    Equal to ``gap_sigma_derivatives(...)[0] @ direction`` (which costs
+    O(n² m) per gap, O(n⁴) in all) — what a one-gain design needs.
+    """
+    big_phi = divided_differences(md.lam, phi, dphi_dlam)
+    lap_hat = (md.v * jnp.asarray(direction)[:, None]).T @ md.v        # Σ_e d_e v_e v_eᵀ = Qᵀ L(d) Q
+    forms = jnp.sum((md.u @ (big_phi * lap_hat)) * md.u, axis=1)
+    return g**2 / (2.0 * sigma) * forms
+
+
 def gap_sigma_jacobian(md: Modes, rows, cols, g, beta, tau, *, method: str = DEFAULT_METHOD,
                        delayed: bool | None = None):
     r"""σ (n-1,), ∂σ/∂k (n-1, m) and ∂σ/∂β (n-1,) from precomputed modes (see module notes)."""
