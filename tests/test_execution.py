@@ -283,3 +283,36 @@ def test_monte_carlo_batches_are_identical_serial_and_on_workers(tmp_path):
             strip[name][file] = row
     assert strip["serial"] == strip["workers"]  # every statistic of every batch, to the last bit
     assert [strip["serial"][f"mc_{i:02d}.json"]["seed"] for i in range(5)] == [2, 3, 4, 5, 6]
+
+
+@pytest.mark.slow  # CI job 4 runs it (.ci/run)
+def test_multistart_solves_on_workers_give_the_serial_design(pool):
+    import numpy as np
+
+    import riskdesign as rd
+
+    w = np.asarray(rd.topologies.random_connected(6, p=0.5, seed=1))
+    options = rd.DesignOptions(n_starts=3, seed=4)
+    platoon = rd.Platoon(g=1.5, tau=0.1, d=0.5)
+    serial = rd.optimize(w, platoon, beta0=2.0, options=options)
+    spread = rd.optimize(w, platoon, beta0=2.0, options=options, map_starts=pool.map_in_order)
+    assert np.array_equal(serial.weights, spread.weights) and serial.beta == spread.beta
+    assert serial.converged and spread.converged
+
+
+def test_map_in_order_names_failed_tasks():
+    with ex.Pool() as serial:
+        assert serial.map_in_order(_square, [3, 1]) == [9, 1]
+        with pytest.raises(TaskError, match=r"1 of 3 tasks failed: #1 \(ValueError: three is not allowed\)"):
+            serial.map_in_order(_fail_on_three, [1, 3, 2])
+
+
+def test_a_script_without_a_main_guard_gets_a_clear_error(tmp_path):
+    script = tmp_path / "unguarded.py"
+    script.write_text("from riskdesign.app.execution import Execution, Pool\n"
+                      "with Pool(Execution(workers=1)) as pool:\n"
+                      "    print(pool.map_in_order(abs, [-1, -2]))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert out.returncode != 0
+    assert "--workers: cannot start 1 local worker processes" in out.stderr
+    assert "if __name__ == '__main__'" in out.stderr

@@ -257,6 +257,23 @@ class Pool:
             return
         yield from self._distributed(function, arguments)
 
+    def map_in_order(self, function: Callable[[Any], Any], arguments: Sequence) -> list:
+        """``[function(a) for a in arguments]`` on this pool (e.g. ``map_starts`` of :func:`riskdesign.optimize`).
+
+        Raises
+        ------
+        TaskError
+            If some calls raised (each named by its position and error).
+        """
+        outcomes = sorted(self.map(function, arguments))
+        failed = {f"#{o.index}": o.error for o in outcomes if o.error is not None}
+        if failed:
+            from ..errors import TaskError
+
+            listed = "; ".join(f"{k} ({v})" for k, v in failed.items())
+            raise TaskError(f"{len(failed)} of {len(outcomes)} tasks failed: {listed}", failed)
+        return [o.result for o in outcomes]
+
     @staticmethod
     def _serial(function, arguments) -> Iterator[Outcome]:
         for index, argument in enumerate(arguments):
@@ -283,9 +300,15 @@ class Pool:
         else:
             # one thread per worker: the units are single-threaded NumPy/XLA programs, and threads of one
             # worker would share its GIL; dashboard off (no port to allocate), quiet logs
-            self._cluster = LocalCluster(n_workers=self.execution.workers, threads_per_worker=1, processes=True,
-                                         dashboard_address=None, silence_logs=logging.ERROR,
-                                         scheduler_kwargs={"dashboard_address": ":0"})  # its HTTP server: any port
+            try:
+                self._cluster = LocalCluster(n_workers=self.execution.workers, threads_per_worker=1,
+                                             processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+                                             scheduler_kwargs={"dashboard_address": ":0"})  # HTTP server: any port
+            except (RuntimeError, OSError) as exc:
+                raise InvalidArgumentError(
+                    f"--workers: cannot start {self.execution.workers} local worker processes ({_error_line(exc)}); "
+                    "a script that runs riskdesign on workers must guard its entry point with "
+                    "if __name__ == '__main__': (the workers are spawned and import it again)") from None
             self._client = Client(self._cluster, set_as_default=False)
         return self._client
 

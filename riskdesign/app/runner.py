@@ -400,8 +400,9 @@ def add_execution_arguments(parser: argparse.ArgumentParser) -> None:
     """``--workers N | --scheduler ADDRESS`` (shared by ``run`` and ``reproduce``)."""
     where = parser.add_mutually_exclusive_group()
     where.add_argument("--workers", metavar="N", type=int, default=None,
-                       help="run the units of work (sweep values, study points, experiments) on N local worker "
-                            "processes (needs riskdesign[dask]); default: in this process")
+                       help="run the units of work (sweep values, study points, multistart solves, Monte Carlo "
+                            "batches, experiments) on N local worker processes (needs riskdesign[dask]); "
+                            "default: in this process")
     where.add_argument("--scheduler", metavar="ADDRESS", default=None,
                        help="run them on an existing Dask cluster, e.g. tcp://host:8786 (see docs/cluster.md)")
 

@@ -31,9 +31,11 @@ How
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 import warnings
+from typing import Callable
 
 import jax.numpy as jnp
 import numpy as np
@@ -510,7 +512,7 @@ def _warn_unconverged(run: _Run, options: DesignOptions) -> None:
 def optimize(weights0, platoon: Platoon | None = None, *, beta0, objective="max_sigma", allowed=None,
              collision: Collision | None = None, detachment: Detachment | None = None,
              constraints: DesignConstraints | None = None, options: DesignOptions | None = None,
-             g=None, tau=None, d=None) -> DesignResult:
+             g=None, tau=None, d=None, map_starts: Callable | None = None) -> DesignResult:
     r"""Design the allowed links' weights (and β) that minimise a risk objective inside S.
 
     Parameters
@@ -536,10 +538,18 @@ def optimize(weights0, platoon: Platoon | None = None, *, beta0, objective="max_
         Bounds, fixed β, budgets, Ξ_max, link budget, stability margin, parametrisation.
     options : DesignOptions, optional
         Tolerance, iterations, starts, seed, kernel method, Hessian model.
+    map_starts : callable, optional, keyword-only
+        ``map_starts(function, starts)`` returning ``[function(s) for s in
+        starts]`` in order: how the independent solves of the ``n_starts``
+        starts run (default: one after the other here).  ``riskdesign run
+        --workers N`` passes one that runs them on worker processes; the
+        starts (seeded by ``options.seed``) and so the result are the same.
 
     Returns
     -------
-    DesignResult
+    DesignResult or DirectedDesign
+        ``DirectedDesign`` (same attribute names, ``beta`` per vehicle) for a
+        directed request, see below.
 
     Raises
     ------
@@ -568,6 +578,15 @@ def optimize(weights0, platoon: Platoon | None = None, *, beta0, objective="max_
 
     Notes
     -----
+    **Directed platoons and per-vehicle gains.**  If ``weights0`` or
+    ``allowed`` is a ``networkx.DiGraph`` or a non-symmetric matrix, or
+    ``beta0`` is an array (one gain per vehicle), the design goes through the
+    delay H2 engine instead of Theorem 2:
+    :func:`riskdesign.design.directed.optimize_directed_request` (objectives
+    ``max_sigma``, ``max_collision``, ``max_detachment``, ``sum_var``; default
+    ``allowed`` the start's links; stability certified by the full-system
+    rightmost roots; ``docs/directed.md``).  Symmetric input is unaffected.
+
     Lemma 2 (``prop: limit``): :math:`\sigma_i \ge \sigma^* = \sqrt{f_{min}/\pi}\,|g|\tau^{3/2}`
     with equality for all i iff every :math:`\lambda_j\tau = s_1^*` and
     :math:`\beta\tau = s_2^*` (the complete graph with :math:`k = s_1^*/(n\tau)`),
@@ -575,6 +594,12 @@ def optimize(weights0, platoon: Platoon | None = None, *, beta0, objective="max_
     for the formulation and :mod:`riskdesign.design.solver` for the method.
     """
     ensure_float64()
+    from .directed import is_directed_request, optimize_directed_request
+
+    if is_directed_request(weights0, allowed, beta0):   # directed links or per-vehicle gains: the delay engine
+        return optimize_directed_request(weights0, platoon, beta0=beta0, objective=objective, allowed=allowed,
+                                         collision=collision, detachment=detachment, constraints=constraints,
+                                         options=options, g=g, tau=tau, d=d)
     start_time = time.perf_counter()
     prob, w0 = _setup(weights0, platoon, beta0, objective, allowed, collision, detachment, constraints, options,
                       g=g, tau=tau, d=d)
@@ -582,7 +607,7 @@ def optimize(weights0, platoon: Platoon | None = None, *, beta0, objective="max_
         from .links import link_budget_design
 
         return link_budget_design(prob, w0, start_time, _finish, _best_run)
-    best, runs, uniform = _best_run(prob, w0)
+    best, runs, uniform = _best_run(prob, w0, map_starts)
     return _finish(prob, best, runs, uniform, start_time)
 
 
@@ -624,8 +649,17 @@ def _prepared_start(prob: _Problem, w0: np.ndarray):
     return _feasible(prob, w, prob.beta0, scale=prob.constraints.parametrization == "scale")
 
 
-def _best_run(prob: _Problem, w0: np.ndarray):
-    """Solve from the starts (given, uniform, random) and keep the best; returns (best, runs, uniform)."""
+def _solve_start(prob: _Problem, start) -> tuple:
+    """(run, label) of one start ``(label, w, β)``: the unit of work of a multistart."""
+    label, w, beta = start
+    return _solve_from(prob, w, beta), label
+
+
+def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None):
+    """Solve from the starts (given, uniform, random) and keep the best; returns (best, runs, uniform).
+
+    ``map_starts`` (see :func:`optimize`) runs the solves when there are several starts.
+    """
     opts = prob.options
     w_given, beta_given = _prepared_start(prob, w0)
     scale_mode = prob.constraints.parametrization == "scale"
@@ -653,7 +687,10 @@ def _best_run(prob: _Problem, w0: np.ndarray):
         beta_rand = float(np.clip(beta_rand, prob.beta_lo, prob.beta_hi))
         w_rand, beta_rand = _feasible(prob, w_rand, beta_rand, scale=False)
         starts.append((f"random {len(starts)}", w_rand, beta_rand))
-    runs = [(_solve_from(prob, w, beta), label) for label, w, beta in _with_progress(starts, opts.progress)]
+    if map_starts is not None and len(starts) > 1:
+        runs = list(map_starts(functools.partial(_solve_start, prob), starts))
+    else:
+        runs = [_solve_start(prob, start) for start in _with_progress(starts, opts.progress)]
     best = min(runs, key=lambda r: (r[0].value, r[0].kkt))
     return best, [r for r, _ in runs], uniform
 

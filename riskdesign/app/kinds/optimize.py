@@ -25,12 +25,16 @@ def design_arguments(config, start) -> dict:
                 detachment=detachment_of(config), constraints=constraints_of(config), options=options_of(config))
 
 
-def run(config, out_dir, *, quiet=False) -> dict:
-    """Design from the configured start; write the start and the designed graph."""
+def run(config, out_dir, *, quiet=False, pool=None) -> dict:
+    """Design from the configured start; write the start and the designed graph.
+
+    The ``design.n_starts`` solves run on ``pool`` (``--workers`` / ``--scheduler``), same result.
+    """
     from riskdesign.app import plotting
 
     start = build_graph(config)
-    result = rd.optimize(start, **design_arguments(config, start))
+    starts_on = None if pool is None or pool.execution.embedded else pool.map_in_order
+    result = rd.optimize(start, **design_arguments(config, start), map_starts=starts_on)
     before = evaluate_design(start, config["platoon"]["beta"], config)
     after = evaluate_design(result.weights, result.beta, config)
     write_design_outputs(out_dir, "start", before, config)
