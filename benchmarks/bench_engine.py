@@ -26,23 +26,23 @@ g = 1, double integrators, leaderless) prints
                   engine and the exact delay-Lyapunov method.
 
 Each (n, topology) case runs in its own subprocess with a time limit
-(``--timeout``, default 600 s): at n = 100 the jitted value+grad was seen to
-hang in XLA's CPU runtime (all threads parked on a futex, no CPU use; the
-forward value is fine), and once at n = 20 when it ran after the SciPy
-baselines in the same process, so it runs right after sigma; a hung case is
-reported as ``timeout`` instead of stalling the table.
+(``--timeout``, default 600 s), so a slow case is reported as ``timeout``
+instead of stalling the table.  (Before the fix in
+``riskdesign/kernel/_delay_frequency.py`` (``_lapack_batch``) the n = 100
+value+grad deadlocked in jaxlib's batched LAPACK kernels; see
+``docs/directed.md``.)
 
 Targets (issue 13): n = 20 sigma <= 50 ms warm, value+grad <= 200 ms warm;
-n = 100 <= 5 s.  BLAS/XLA threads default to 1 (the shared 2-core machine;
-see bench_model.py).
+n = 100 <= 5 s.  No BLAS environment variable is set here: the engine runs
+SciPy's OpenBLAS single-threaded
+(importing riskdesign sets one BLAS thread: :mod:`riskdesign._config`); XLA's Eigen
+threads default to 1 (the shared 2-core machine; see bench_model.py).
 """
 
 from __future__ import annotations
 
 import os
 
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
 
 import argparse  # noqa: E402

@@ -68,6 +68,7 @@ _EXPORTS = {
     "sigma_jacobian": "model.sensitivity",
     "frontier": "design.pareto", "FrontierResult": "design.pareto", "pareto_mask": "design.pareto",
     "optimize_directed": "design.directed", "DirectedDesignResult": "design.directed",
+    "DirectedDesign": "design.directed",
     # simulation layer
     "simulate": "simulation.monte_carlo", "SimulationResult": "simulation.monte_carlo",
     "empirical_sigma": "simulation.monte_carlo", "empirical_fraction": "simulation.monte_carlo",

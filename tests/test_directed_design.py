@@ -22,7 +22,7 @@ import pytest
 import scipy.optimize
 
 import riskdesign as rd
-from riskdesign.design.directed import directed_objective, optimize_directed
+from riskdesign.design.directed import DirectedDesign, directed_objective, is_directed_request, optimize_directed
 from riskdesign.errors import InvalidArgumentError, InvalidGraphError, RiskDesignWarning
 from riskdesign.model import directed
 
@@ -62,6 +62,7 @@ def pf_sum_var():
     return w0, beta0, res
 
 
+@pytest.mark.slow  # > 30 s (compiles per structure); CI job 4 runs it
 def test_design_equals_scipy_lbfgsb_and_satisfies_kkt(pf_sum_var):
     w0, beta0, res = pf_sum_var
     mask = w0 > 0
@@ -150,3 +151,69 @@ def test_errors_are_named(kwargs, error, message):
 def test_unstable_start_is_an_error():
     with pytest.raises(InvalidArgumentError, match="weights0: expected a start in the stability region"):
         optimize_directed(rd.topologies.pf(N, 20.0), g=G, tau=TAU, beta0=0.5)
+
+
+# --- rd.optimize dispatches directed requests to the engine design ------------------------------------------
+
+def test_optimize_dispatch_equals_scipy_and_is_certified(pf_sum_var):
+    w0, beta0, direct = pf_sum_var
+    res = rd.optimize(rd.topologies.pf(N, 1.0), g=G, tau=TAU, beta0=beta0, objective="sum_var",
+                      constraints=rd.DesignConstraints(k_max=K_MAX, beta_min=BETA_BOUNDS[0], beta_max=BETA_BOUNDS[1]))
+    assert isinstance(res, DirectedDesign)
+    assert res.converged and res.stop_reason == "converged" and res.kkt_residual <= 1e-8
+    assert res.beta.shape == (N,) and res.sigma.shape == (N - 1,)
+    # the same problem as the direct call, and the independent L-BFGS-B optimum
+    ref, _, _ = scipy_design(w0 > 0, w0, beta0, "sum_var")
+    assert abs(res.objective - ref.fun) <= 1e-6 * ref.fun
+    assert res.objective == pytest.approx(direct.value, rel=1e-9)   # tighter default tol here (1e-8 vs 1e-6)
+    # stability certified independently by the full-system rightmost roots
+    ss = rd.to_statespace(res.weights, g=G, tau=TAU, beta=res.beta)
+    assert res.stable and bool(rd.delay_is_stable(ss.A0, ss.A1, TAU))
+    assert res.n_edges == res.n_allowed == N - 1 and res.settings["allowed_edges"] == [[1, 2], [2, 3], [3, 4]]
+    graph = res.to_networkx()
+    assert graph.is_directed() and sorted(graph.edges) == [(1, 2), (2, 3), (3, 4)]
+    assert res.summary()["stable"] is True
+
+
+@pytest.mark.slow  # > 30 s (compiles per structure); CI job 4 runs it
+def test_optimize_max_collision_reports_risks(pf_sum_var):
+    w0, beta0, _ = pf_sum_var
+    collision = rd.Collision(c=1.5, eps=0.05)
+    res = rd.optimize(w0, g=G, tau=TAU, d=5.0, beta0=beta0, objective="max_collision", collision=collision,
+                      constraints=rd.DesignConstraints(k_max=K_MAX, beta_min=BETA_BOUNDS[0], beta_max=BETA_BOUNDS[1]),
+                      options=rd.DesignOptions(tol=1e-5))
+    expected = np.asarray(rd.collision_risk(res.sigma, d=5.0, c=1.5, eps=0.05))
+    assert np.allclose(res.collision_risk, expected, rtol=1e-12)
+    assert res.objective == pytest.approx(float(np.max(expected)), rel=1e-12)
+    assert res.detachment_risk is None and res.stable
+
+
+@pytest.mark.parametrize("weights0, allowed, beta0, directed_", [
+    (rd.topologies.pf(4, 1.0), None, 0.5, True),                        # DiGraph
+    (rd.topologies.path(4, 1.0), None, 0.5, False),                     # undirected Graph
+    (np.asarray(rd.topologies.path(4, 1.0)), None, 0.5, False),         # symmetric matrix
+    (np.asarray(rd.topologies.path(4, 1.0)), np.triu(np.ones((4, 4)), 1), 0.5, True),   # directed mask
+    (np.triu(np.ones((4, 4)), 1), None, 0.5, True),                     # non-symmetric weights
+    (rd.topologies.path(4, 1.0), None, np.full(4, 0.5), True),          # per-vehicle gains
+    (rd.topologies.path(4, 1.0), np.ones((4, 4)), 2.0, False),
+    (np.asarray(rd.topologies.path(4, 1.0)) * (1 + 1e-14 * np.triu(np.ones((4, 4)))), None, 0.5, False),  # round-off
+])
+def test_directed_request_detection(weights0, allowed, beta0, directed_):
+    assert is_directed_request(weights0, allowed, beta0) is directed_
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(objective="mean_sigma"), "objective: expected one of"),
+    (dict(objective="max_collision"), "collision: expected a riskdesign.Collision"),
+    (dict(objective="max_detachment"), "detachment: expected a riskdesign.Detachment"),
+    (dict(constraints=rd.DesignConstraints(xi_max=3.0)), r"constraints.xi_max: not supported for a directed"),
+    (dict(constraints=rd.DesignConstraints(fix_beta=True), beta0=np.array([0.5, 0.6, 0.5, 0.5])),
+     "constraints.fix_beta: expected one common beta0"),
+    (dict(constraints="tight"), "constraints: expected a riskdesign.DesignConstraints"),
+    (dict(tau=(0.1, 0.2)), "tau"),
+])
+def test_optimize_directed_errors_are_named(kwargs, message):
+    kw = dict(g=G, tau=TAU, beta0=0.5)
+    kw.update(kwargs)
+    with pytest.raises(InvalidArgumentError, match=message):
+        rd.optimize(rd.topologies.pf(N, 1.0), **kw)

@@ -40,14 +40,17 @@ at the returned point (f the surrogate).  Otherwise a
 **Never worse than the start.**  The search starts from the better of the
 given start and the best *uniform* design (every allowed link the same
 weight k, one common gain β, a log-grid search over k and β), and returns
-the best design seen by the true objective; so the result is never worse
-than either (``result.start_value``, ``result.uniform_value``).
+the final KKT point if it is no worse than that start, otherwise the best
+design seen by the true objective; so the result is never worse than either
+(``result.start_value``, ``result.uniform_value``), and ``kkt`` is always
+measured at the returned design.
 
 May import: the shared primitives, kernel, model (layering).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import time
@@ -64,7 +67,8 @@ from ..errors import InvalidArgumentError, InvalidGraphError, RiskDesignWarning
 from ..kernel.delay_system import delay_is_stable, delay_rightmost_roots
 from ..model.directed import as_directed_weights, directed_sigma, to_statespace
 
-__all__ = ["optimize_directed", "DirectedDesignResult", "DIRECTED_OBJECTIVES", "directed_objective"]
+__all__ = ["optimize_directed", "DirectedDesignResult", "DIRECTED_OBJECTIVES", "directed_objective",
+           "DirectedDesign", "is_directed_request", "optimize_directed_request", "DIRECTED_OPTIMIZE_OBJECTIVES"]
 
 DIRECTED_OBJECTIVES = ("max_sigma", "sum_var")
 
@@ -268,6 +272,7 @@ def _spg(evaluate: _Evaluator, x0, lo, hi, *, gtol, max_iter, objective, memory=
         raise InvalidArgumentError("weights0: expected a start in the stability region (sigma finite), got +inf")
     history = [f]
     best = (_true_value(sigma, objective), x.copy(), f, grad.copy(), sigma)
+    initial_true, last_sigma = best[0], sigma
     step_len = 1.0 / max(np.max(np.abs(np.clip(x - grad, lo, hi) - x)), 1e-12)
     step_len = min(step_len, 1.0)
     message, it = "max_iter", 0
@@ -294,7 +299,7 @@ def _spg(evaluate: _Evaluator, x0, lo, hi, *, gtol, max_iter, objective, memory=
             message = "line_search"
             break
         s_vec, y_vec = x_new - x, g_new - grad
-        x, f, grad = x_new, f_new, g_new
+        x, f, grad, last_sigma = x_new, f_new, g_new, s_new
         history.append(f)
         true = _true_value(s_new, objective)
         if true < best[0] or (true == best[0] and f < best[2]):
@@ -305,6 +310,11 @@ def _spg(evaluate: _Evaluator, x0, lo, hi, *, gtol, max_iter, objective, memory=
     else:
         if _kkt(x, grad, lo, hi, f) <= gtol:
             message = "kkt"
+    # a KKT point of the surrogate is returned if it is no worse than the start (the best iterate by the
+    # true objective may be another point, whose KKT measure would then not certify anything)
+    last_true = _true_value(last_sigma, objective)
+    if message == "kkt" and last_true <= initial_true:
+        best = (last_true, x.copy(), f, grad.copy(), last_sigma)
     return best, it, message
 
 
@@ -488,3 +498,256 @@ def optimize_directed(weights0, *, g, tau, beta0, allowed=None, objective: str =
     return DirectedDesignResult(k, beta, np.asarray(sigma), value, start_value, uniform_value, float(f), kkt,
                                 converged, stable, abscissa, iterations, evaluate.calls, message,
                                 time.perf_counter() - start_time)
+
+
+# --- rd.optimize on directed input -----------------------------------------------------------------
+
+#: objectives of :func:`riskdesign.optimize` that a directed design supports
+DIRECTED_OPTIMIZE_OBJECTIVES = ("max_sigma", "max_collision", "max_detachment", "sum_var")
+
+
+def _is_directed_graph(x) -> bool:
+    return hasattr(x, "is_directed") and hasattr(x, "edges") and bool(x.is_directed())
+
+
+def _non_symmetric_matrix(x) -> bool:
+    if x is None or isinstance(x, str) or hasattr(x, "edges"):
+        return False
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    # the symmetric path accepts round-off asymmetry (relative 1e-12, riskdesign.model.graph.as_weights)
+    return a.ndim == 2 and a.shape[0] == a.shape[1] and not np.all(np.isclose(a, a.T, rtol=1e-12, atol=0.0))
+
+
+def is_directed_request(weights0, allowed=None, beta0=None) -> bool:
+    """Whether :func:`riskdesign.optimize` should use the directed (delay-engine) design.
+
+    True when ``weights0`` or ``allowed`` is a directed graph (``networkx.DiGraph``)
+    or a non-symmetric square matrix, or ``beta0`` has one gain per vehicle (an
+    array).  Everything else (the paper's symmetric problem) is False and keeps the
+    Theorem-2 path unchanged.
+
+    Examples
+    --------
+    >>> import numpy as np, riskdesign as rd
+    >>> from riskdesign.design.directed import is_directed_request
+    >>> is_directed_request(rd.topologies.pf(4, 1.0)), is_directed_request(rd.topologies.path(4, 1.0))
+    (True, False)
+    >>> is_directed_request(rd.topologies.path(4, 1.0), beta0=np.full(4, 0.5))
+    True
+    """
+    return (_is_directed_graph(weights0) or _is_directed_graph(allowed) or _non_symmetric_matrix(weights0)
+            or _non_symmetric_matrix(allowed) or (beta0 is not None and np.ndim(beta0) >= 1))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DirectedDesign:
+    r"""Result of :func:`riskdesign.optimize` for a directed platoon (arrays are NumPy float64).
+
+    The attribute names are those of :class:`riskdesign.DesignResult` where
+    the quantity exists for a directed platoon; ``beta`` is per vehicle.
+
+    Attributes
+    ----------
+    weights : ndarray (n, n)
+        Designed directed weights (``weights[i, j]``: vehicle i + 1 uses vehicle
+        j + 1; 0 off the allowed links).
+    beta : ndarray (n,)
+        Designed position gains (all equal to ``beta0`` with ``constraints.fix_beta``).
+    sigma : ndarray (n-1,)
+        Gap standard deviations (delay engine).
+    collision_risk, detachment_risk : ndarray (n-1,) or None
+        Value-at-risk per pair (None without the specification or ``d``).
+    objective : float
+        The objective at the design (``max_*`` as plain maxima; ``sum_var``: Σσ²).
+    kkt_residual : float
+        Scaled projected-gradient norm (first-order condition of the box-constrained problem).
+    converged : bool
+        ``kkt_residual <= options.tol`` (or the tolerance given).
+    stop_reason : str
+        ``"converged"``, ``"max_iter"``, ``"line_search"`` or ``"no_descent"``.
+    n_iter, n_evaluations : int
+        Projected-gradient iterations; engine value-and-gradient evaluations.
+    wall_time : float
+        Seconds, including compilation.
+    start : str
+        ``"given"`` or ``"uniform"`` (the better of the two started the search).
+    start_objectives : ndarray (2,)
+        Objective (the optimiser's measure: max σ or Σσ²) of the given and of the best uniform start.
+    uniform_objective : float
+        That of the best uniform design (common weight, common gain).
+    stable : bool
+        Certified by the rightmost characteristic roots of the full delay system.
+    abscissa : float
+        Real part of the rightmost characteristic root.
+    n_edges, n_allowed : int
+        Directed links with weight > 0; allowed directed links.
+    settings : dict
+        ``platoon``, ``objective`` (the name), ``constraints``, ``options``,
+        ``collision``, ``detachment``, ``beta0``, ``allowed_edges`` (1-based ``[i, j]``).
+    """
+
+    weights: np.ndarray
+    beta: np.ndarray
+    sigma: np.ndarray
+    collision_risk: np.ndarray | None
+    detachment_risk: np.ndarray | None
+    objective: float
+    kkt_residual: float
+    converged: bool
+    stop_reason: str
+    n_iter: int
+    n_evaluations: int
+    wall_time: float
+    start: str
+    start_objectives: np.ndarray
+    uniform_objective: float
+    stable: bool
+    abscissa: float
+    n_edges: int
+    n_allowed: int
+    settings: dict
+
+    @property
+    def sparsity(self) -> float:
+        """Share of the allowed directed links that carry no weight."""
+        return 1.0 - self.n_edges / self.n_allowed if self.n_allowed else 0.0
+
+    def to_networkx(self):
+        """The design as a ``networkx.DiGraph`` on vehicles 1..n (edge i -> j: i uses j, attribute ``weight``)."""
+        import networkx as nx
+
+        n = self.weights.shape[0]
+        graph = nx.DiGraph()
+        graph.add_nodes_from(range(1, n + 1))
+        for i, j in zip(*np.nonzero(self.weights)):
+            graph.add_edge(int(i) + 1, int(j) + 1, weight=float(self.weights[i, j]))
+        return graph
+
+    def summary(self) -> dict:
+        """Headline numbers (plain Python types)."""
+        return {"n": int(self.weights.shape[0]), "objective": self.objective, "max_sigma": float(np.max(self.sigma)),
+                "converged": self.converged, "stop_reason": self.stop_reason, "kkt_residual": self.kkt_residual,
+                "stable": self.stable, "abscissa": self.abscissa, "n_edges": self.n_edges,
+                "n_allowed": self.n_allowed, "start": self.start, "wall_time": self.wall_time}
+
+
+def _objective_name(objective) -> str:
+    if isinstance(objective, str):
+        name = objective
+    else:
+        terms = getattr(objective, "terms", None)
+        simple = (terms is not None and len(terms) == 1 and terms[0][1] == 1.0 and getattr(objective, "mu", 0) == 0
+                  and getattr(objective, "rho", 0) == 0)
+        name = terms[0][0] if simple else None
+    if name not in DIRECTED_OPTIMIZE_OBJECTIVES:
+        raise InvalidArgumentError(f"objective: expected one of {list(DIRECTED_OPTIMIZE_OBJECTIVES)} for a directed "
+                                   f"platoon (directed graph or per-vehicle beta0), got {objective!r:.80}")
+    return name
+
+
+def _directed_settings(constraints, options):
+    """(k_max, beta_bounds, fix_beta, gtol, max_iter) from DesignConstraints / DesignOptions (supported fields only)."""
+    from .problem import DesignConstraints, DesignOptions
+
+    c = constraints if constraints is not None else DesignConstraints()
+    o = options if options is not None else DesignOptions()
+    for name, value, cls in (("constraints", c, DesignConstraints), ("options", o, DesignOptions)):
+        if not isinstance(value, cls):
+            raise InvalidArgumentError(f"{name}: expected a riskdesign.{cls.__name__}, got {type(value).__name__}")
+    default = DesignConstraints()
+    supported = {"k_max", "beta_min", "beta_max", "fix_beta"}
+    for field in dataclasses.fields(DesignConstraints):
+        if field.name not in supported and getattr(c, field.name) != getattr(default, field.name):
+            raise InvalidArgumentError(f"constraints.{field.name}: not supported for a directed platoon (supported: "
+                                       f"{sorted(supported)}), got {getattr(c, field.name)!r}")
+    k_max = None if math.isinf(c.k_max) else float(c.k_max)
+    return k_max, (c.beta_min, c.beta_max), bool(c.fix_beta), float(o.tol), int(o.max_iter), c, o
+
+
+def optimize_directed_request(weights0, platoon=None, *, beta0, objective="max_sigma", allowed=None, collision=None,
+                              detachment=None, constraints=None, options=None, g=None, tau=None, d=None,
+                              eta=0.0, pin=None) -> DirectedDesign:
+    r""":func:`riskdesign.optimize` for directed graphs and per-vehicle gains (through :func:`optimize_directed`).
+
+    Called by :func:`riskdesign.optimize` when :func:`is_directed_request`;
+    the arguments are those of :func:`riskdesign.optimize`:
+
+    * ``objective``: ``"max_sigma"``, ``"sum_var"`` (Σσ²), or
+      ``"max_collision"`` / ``"max_detachment"`` (the value-at-risk of every pair
+      is increasing in its σ with one ``d``, ``c``, ``ε`` for all pairs, so these
+      have the same minimiser as ``"max_sigma"``; the result reports the risks);
+    * ``constraints``: ``k_max``, ``beta_min``, ``beta_max`` and ``fix_beta``;
+      other fields must keep their defaults (a named error otherwise);
+    * ``options``: ``tol`` (KKT tolerance) and ``max_iter``;
+    * ``platoon.tau`` must be one delay (no interval);
+    * ``allowed``: default the start's links (not all pairs: the complete
+      digraph has n(n - 1) links); a DiGraph or any 0/1 matrix otherwise.
+
+    Gains: one gain per vehicle is designed (from a scalar or an array
+    ``beta0``); ``constraints.fix_beta`` keeps one common gain ``beta0``
+    fixed and designs the weights only.  ``eta`` (actuator lag) and ``pin``
+    (reference pinning) are fixed model parameters, as in
+    :func:`optimize_directed`.
+
+    Examples
+    --------
+    >>> import riskdesign as rd
+    >>> res = rd.optimize(rd.topologies.pf(4, 1.0), g=1.0, tau=0.2, beta0=0.5, objective="sum_var")
+    >>> type(res).__name__, res.converged, res.stable, res.beta.shape
+    ('DirectedDesign', True, True, (4,))
+    """
+    from ..model.parameters import resolve_platoon
+
+    ensure_float64()
+    start_time = time.perf_counter()
+    platoon = resolve_platoon(platoon, g=g, tau=tau, d=d, what="optimize")
+    tau_value = float(platoon.scalar_tau("optimize (directed platoon)"))
+    name = _objective_name(objective)
+    k_max, (b_lo, b_hi), fix_beta, gtol, max_iter, c, o = _directed_settings(constraints, options)
+    if collision is None and name == "max_collision":
+        raise InvalidArgumentError("collision: expected a riskdesign.Collision for objective 'max_collision', got None")
+    if detachment is None and name == "max_detachment":
+        raise InvalidArgumentError("detachment: expected a riskdesign.Detachment for objective 'max_detachment', "
+                                   "got None")
+    beta_arr = np.asarray(beta0, dtype=float)
+    if fix_beta:
+        if beta_arr.ndim and np.ptp(beta_arr) > 0:
+            raise InvalidArgumentError("constraints.fix_beta: expected one common beta0 with fixed gains, got "
+                                       f"{np.round(beta_arr, 6).tolist()[:8]}")
+        b = float(beta_arr.ravel()[0])
+        bounds = (b * (1 - 1e-12), b * (1 + 1e-12))
+    elif b_lo is None and b_hi is None:
+        bounds = None
+    else:
+        lo = b_lo if b_lo is not None else float(np.min(beta_arr)) / 8
+        hi = b_hi if b_hi is not None and math.isfinite(b_hi) else max(8.0 * float(np.max(beta_arr)), lo * 64)
+        bounds = (lo, hi)
+    inner = "sum_var" if name == "sum_var" else "max_sigma"
+    res = optimize_directed(weights0, g=platoon.g, tau=tau_value, beta0=beta0, allowed=allowed, objective=inner,
+                            eta=eta, pin=pin, per_vehicle_beta=not fix_beta, k_max=k_max, beta_bounds=bounds,
+                            gtol=gtol, max_iter=max_iter, warn=True)
+    sig = np.asarray(res.sigma, dtype=float)
+    coll = collision.risk(sig, d=platoon.d) if collision is not None and platoon.d else None
+    det = detachment.risk(sig, d=platoon.d) if detachment is not None and platoon.d else None
+    value = {"max_sigma": res.value, "sum_var": res.value,
+             "max_collision": float(np.max(coll)) if coll is not None else math.nan,
+             "max_detachment": float(np.max(det)) if det is not None else math.nan}[name]
+    w0 = np.asarray(as_directed_weights(weights0))
+    mask = _mask(allowed, w0, None)
+    reason = {"kkt": "converged"}.get(res.message, res.message)
+    settings = {"platoon": platoon, "objective": name, "constraints": c, "options": o, "collision": collision,
+                "detachment": detachment, "beta0": beta_arr.tolist() if beta_arr.ndim else float(beta_arr),
+                "allowed_edges": [[int(i) + 1, int(j) + 1] for i, j in zip(*np.nonzero(mask))]}
+    return DirectedDesign(
+        weights=np.asarray(res.weights, dtype=float), beta=np.asarray(res.beta, dtype=float), sigma=sig,
+        collision_risk=None if coll is None else np.asarray(coll, dtype=float),
+        detachment_risk=None if det is None else np.asarray(det, dtype=float), objective=float(value),
+        kkt_residual=float(res.kkt), converged=bool(res.converged), stop_reason=reason, n_iter=int(res.iterations),
+        n_evaluations=int(res.evaluations), wall_time=time.perf_counter() - start_time,
+        start="uniform" if res.uniform_value < res.start_value else "given",
+        start_objectives=np.array([res.start_value, res.uniform_value]), uniform_objective=float(res.uniform_value),
+        stable=bool(res.stable), abscissa=float(res.abscissa), n_edges=int(np.count_nonzero(res.weights)),
+        n_allowed=int(mask.sum()), settings=settings)

@@ -202,9 +202,38 @@ def _response(sys: CompanionSystem, prods: _Products, omega, select: bool):
     return g, _lu_phase(lu, piv)
 
 
+# jaxlib's batched LAPACK kernels (0.10.x: LU, triangular solve) split a batch over XLA's
+# intra-op thread pool and *block* a pool thread until the pieces are done
+# (``ParallelBatchMap``) when batch * cost >= 200000 (cost = 3 n^2 k for an n x n factor
+# and k right-hand sides, 3 n^3 for the LU) and the pool has two or more threads.  Two
+# such calls running at once (XLA runs independent ops concurrently, as in a
+# value-and-gradient program) can occupy every pool thread while their pieces wait in
+# the queue: a deadlock (seen at n = 100 vehicles; docs/directed.md).  Below the
+# threshold the kernel runs inline on the calling thread, so the frequencies go through
+# the LU in batches that stay below it (lax.map).
+_LAPACK_INLINE_COST = 200_000
+
+
+def _lapack_batch(sys: CompanionSystem) -> int:
+    """Largest number of frequencies per batched LAPACK call that runs inline."""
+    q, nb = _order(sys)
+    cols = max(nb, sys.B.shape[1], sys.C.shape[0])
+    return max(1, (_LAPACK_INLINE_COST - 1) // (3 * nb * nb * cols))
+
+
 def _responses(sys: CompanionSystem, prods: _Products, omega, select: bool):
-    """_response at every entry of a (panels, nodes) frequency array (one flat vmap)."""
-    g, phase = jax.vmap(lambda om: _response(sys, prods, om, select))(omega.ravel())
+    """_response at every entry of a (panels, nodes) frequency array.
+
+    One flat ``vmap`` when the batch is small enough for the LAPACK kernels to run
+    inline, otherwise ``lax.map`` over batches of :func:`_lapack_batch` frequencies.
+    """
+    flat = omega.ravel()
+    batch = _lapack_batch(sys)
+    fun = partial(_response, sys, prods, select=select)
+    if flat.shape[0] <= batch:
+        g, phase = jax.vmap(fun)(flat)
+    else:
+        g, phase = jax.lax.map(fun, flat, batch_size=batch)
     return g.reshape(omega.shape + g.shape[1:]), phase.reshape(omega.shape)
 
 
