@@ -2,8 +2,11 @@
 
 The study (written to a temporary folder) designs a 10-vehicle platoon on
 the path family at 40 delays τ ∈ [0.03, 0.2], each point with its frontier
-chain (two μ values) — 40 independent units of work, as in a delay sweep of
-a design study.  Both runs use the command line a user types
+chain (four μ values; about 2–3 s of solver work per point) — 40
+independent units of work, as in a delay sweep of a design study.  Each
+worker process pays a one-off ≈ 5 s (import, tracing, loading the compiled
+solver from the cache) on its first unit, so the speed-up grows with the
+work per unit.  Both runs use the command line a user types
 (``riskdesign run CONFIG --out DIR [--workers 2]``) in fresh processes, and
 share one JAX persistent compilation cache (as a user's repeated runs do):
 a warm-up run fills it first, so neither timed run pays the one-off compile.
@@ -45,7 +48,7 @@ def study_config(points: int) -> dict:
             "platoon": {"n": 10, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.0},
             "risk": {"c": 1.5, "eps_collision": 0.05}, "graph": {"k": 0.5},
             "design": {"objective": "max_collision"},
-            "study": {"n": [10], "tau": taus, "family": ["path"], "frontier": [0.001, 0.01]},
+            "study": {"n": [10], "tau": taus, "family": ["path"], "frontier": [0.0005, 0.001, 0.005, 0.01]},
             "output": {"figures": False, "graphml": False}}
 
 

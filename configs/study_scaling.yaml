@@ -13,7 +13,7 @@ platoon: {n: 10, g: 1.5, tau: 0.1, d: 0.5, beta: 2.0}   # Example 2's noise and 
 risk: {c: 1.5, eps_collision: 0.05}
 graph: {k: 0.5}             # start weight on every allowed link (scaled into S when needed)
 design:
-  objective: max_collision  # the largest collision risk
+  objective: max_sigma      # the worst gap deviation (the collision risk is reported; on long paths it is infinite)
 study:
   n: [10, 20, 50, 100, 200, 500]
   tau: [0.05, 0.1, 0.15]

@@ -7,7 +7,7 @@ platoon: {n: 10, g: 1.5, tau: 0.1, d: 0.5, beta: 2.0}
 risk: {c: 1.5, eps_collision: 0.05}
 graph: {k: 0.5}
 design:
-  objective: max_collision
+  objective: max_sigma
 study:
   n: [5, 10, 20]
   tau: [0.1]

@@ -194,7 +194,8 @@ def run(config, out_dir, *, quiet=False, pool=None) -> dict:
 
 def plot_study(points, config):
     """Optimal max σ against n (log–log), one panel per delay, one line per family; open markers: common gain."""
-    from matplotlib.ticker import FixedFormatter, FixedLocator, NullFormatter, NullLocator, ScalarFormatter
+    from matplotlib.ticker import (FixedFormatter, FixedLocator, FormatStrFormatter, LogLocator, NullFormatter,
+                                   NullLocator)
 
     from riskdesign.app import plotting
 
@@ -216,7 +217,8 @@ def plot_study(points, config):
         ax.xaxis.set_major_locator(FixedLocator(ns))
         ax.xaxis.set_major_formatter(FixedFormatter([str(v) for v in ns]))
         ax.xaxis.set_minor_locator(NullLocator())
-        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 1.5, 2.0, 3.0, 5.0, 7.0)))
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
         ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("vehicles n")
         ax.set_title(f"τ = {tau:g} s")
