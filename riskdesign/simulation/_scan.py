@@ -53,6 +53,7 @@ class TileState(NamedTuple):
     v: jax.Array  # (n, pairs) velocities
     code: jax.Array  # (n-1, pairs) int8 set membership at the previous step: 1 C, 2 D (even path); 4 C, 8 D (odd)
     ring: jax.Array  # (max(m, 1), n, pairs) forces L(v + beta e) of the last m steps, oldest first
+    acc: jax.Array | None = None  # (n, pairs) actuator states a (actuator lag eta > 0), else None
 
 
 class Consts(NamedTuple):
@@ -61,13 +62,14 @@ class Consts(NamedTuple):
     lap: jax.Array  # (n, n) Laplacian
     dt: jax.Array
     noise_scale: jax.Array  # g sqrt(dt)
-    beta: jax.Array
+    beta: jax.Array  # () one gain, or (n, 1) per-vehicle gains
     thr_c: jax.Array  # d/c - d: y - d below it is in C
     thr_d: jax.Array  # a d - 1/h - d: y - d above it is in D
     first: jax.Array  # steps first <= k < stop enter the streaming sums
     stop: jax.Array
     key: jax.Array  # (2,) uint32 Philox key
     first_pair: jax.Array  # global index of the tile's first path pair
+    inv_eta: jax.Array | None = None  # actuator lag: () or (n, 1) values 1/eta; None: double integrators
 
 
 def pair_complex(real_paths: np.ndarray) -> np.ndarray:
@@ -110,22 +112,33 @@ def _force(lap, x):
 
 def _step(consts, save_every, carry, force_old):
     """One Euler--Maruyama step of every pair (``eq: sys0``) plus the streaming sums and saved gaps."""
-    (e, v, code), sums, saved, k, save0 = carry
+    (e, v, code, acc), sums, saved, k, save0 = carry
     weight = ((k >= consts.first) & (k < consts.stop)).astype(jnp.float64)
     sums, code = _accumulate(sums, code, e, weight, consts)
     if save_every:  # pre-update state of step k is the gap at time k dt; other steps write the spare last row
         row = jnp.where(k % save_every == 0, k // save_every - save0, saved.shape[0] - 1)
         saved = jax.lax.dynamic_update_index_in_dim(saved, e[1:] - e[:-1], row, 0)
-    x = _cx(jnp.real(v) + consts.beta * jnp.real(e), jnp.imag(v) + consts.beta * jnp.imag(e))
-    force_new = _force(consts.lap, x)  # L (v + beta (x - d)) of eq: feedback, used m steps later
+    if consts.beta.ndim == 0:  # one gain: L (v + beta (x - d)) of eq: feedback, used m steps later
+        x = _cx(jnp.real(v) + consts.beta * jnp.real(e), jnp.imag(v) + consts.beta * jnp.imag(e))
+        force_new = _force(consts.lap, x)
+    else:  # per-vehicle gains (column (n, 1)): L v + diag(beta) L (x - d), riskdesign.model.directed
+        lv, le = _force(consts.lap, v), _force(consts.lap, e)
+        force_new = _cx(jnp.real(lv) + consts.beta * jnp.real(le), jnp.imag(lv) + consts.beta * jnp.imag(le))
     if force_old is None:  # tau = 0
         force_old = force_new
     z_re, z_im = pair_normals(consts.key, k, e.shape, consts.first_pair)
     dt, s = consts.dt, consts.noise_scale
     e_next = _cx(jnp.real(e) + dt * jnp.real(v), jnp.imag(e) + dt * jnp.imag(v))
-    v_next = _cx(jnp.real(v) - dt * jnp.real(force_old) + s * z_re,
-                 jnp.imag(v) - dt * jnp.imag(force_old) + s * z_im)
-    return ((e_next, v_next, code), sums, saved, k + 1, save0), force_new
+    if acc is None:
+        v_next = _cx(jnp.real(v) - dt * jnp.real(force_old) + s * z_re,
+                     jnp.imag(v) - dt * jnp.imag(force_old) + s * z_im)
+        return ((e_next, v_next, code, acc), sums, saved, k + 1, save0), force_new
+    # actuator lag (riskdesign.model.directed): eta a' = -a + u, v' = a + g xi, u = -force(t - tau)
+    rate = dt * consts.inv_eta
+    v_next = _cx(jnp.real(v) + dt * jnp.real(acc) + s * z_re, jnp.imag(v) + dt * jnp.imag(acc) + s * z_im)
+    acc_next = _cx(jnp.real(acc) - rate * (jnp.real(acc) + jnp.real(force_old)),
+                   jnp.imag(acc) - rate * (jnp.imag(acc) + jnp.imag(force_old)))
+    return ((e_next, v_next, code, acc_next), sums, saved, k + 1, save0), force_new
 
 
 def _full_passes(step, carry, ring, passes):
@@ -160,7 +173,7 @@ def _chunk(tile, consts, k0, *, m, length, save_every, save_rows):
     saved = jnp.zeros((save_rows if save_every else 1, n - 1, pairs), jnp.complex128)
     save0 = (k0 + save_every - 1) // save_every if save_every else jnp.int64(0)
     step = functools.partial(_step, consts, save_every)
-    carry = ((tile.e, tile.v, tile.code), (zeros,) * 4, saved, jnp.asarray(k0, jnp.int64), save0)
+    carry = ((tile.e, tile.v, tile.code, tile.acc), (zeros,) * 4, saved, jnp.asarray(k0, jnp.int64), save0)
     ring = tile.ring
     if m == 0:
         carry, _ = jax.lax.scan(lambda c, _: step(c, None), carry, None, length=length)
@@ -170,8 +183,8 @@ def _chunk(tile, consts, k0, *, m, length, save_every, save_rows):
         carry, ring = _part_pass(step, carry, ring, k0 % m, length)
     else:
         raise ValueError(f"chunk length {length} and delay steps {m}: one must divide the other")
-    (e, v, code), sums, saved, _, _ = carry
-    return TileState(e, v, code, ring), sums, saved
+    (e, v, code, acc), sums, saved, _, _ = carry
+    return TileState(e, v, code, ring, acc), sums, saved
 
 
 def _compiler_options():
@@ -187,15 +200,24 @@ def _compiler_options():
 
 
 @functools.lru_cache(maxsize=_CACHE_SIZE)
-def compiled_chunk(n: int, pairs: int, ring_rows: int, *, m: int, length: int, save_every, save_rows: int):
-    """The ahead-of-time compiled chunk for one layout (cached): ``f(tile, consts, k0)``."""
+def compiled_chunk(n: int, pairs: int, ring_rows: int, *, m: int, length: int, save_every, save_rows: int,
+                   per_vehicle_beta: bool = False, lag: str = "none"):
+    """The ahead-of-time compiled chunk for one layout (cached): ``f(tile, consts, k0)``.
+
+    ``per_vehicle_beta``: ``consts.beta`` is an (n, 1) column of gains
+    (force ``L v + diag(beta) L e``) instead of a scalar.  ``lag``: ``"none"``
+    (double integrators), ``"uniform"`` (``consts.inv_eta`` a scalar) or
+    ``"per_vehicle"`` (an (n, 1) column); with a lag the tile carries ``acc``.
+    """
     spec = jax.ShapeDtypeStruct
     c128, f64 = jnp.complex128, jnp.float64
     tile = TileState(spec((n, pairs), c128), spec((n, pairs), c128), spec((n - 1, pairs), jnp.int8),
-                     spec((ring_rows, n, pairs), c128))
+                     spec((ring_rows, n, pairs), c128), None if lag == "none" else spec((n, pairs), c128))
+    inv_eta = {"none": None, "uniform": spec((), f64), "per_vehicle": spec((n, 1), f64)}[lag]
     scalar = spec((), f64)
-    consts = Consts(spec((n, n), f64), scalar, scalar, scalar, scalar, scalar, spec((), jnp.int64),
-                    spec((), jnp.int64), spec((2,), jnp.uint32), spec((), jnp.int64))
+    beta = spec((n, 1), f64) if per_vehicle_beta else scalar
+    consts = Consts(spec((n, n), f64), scalar, scalar, beta, scalar, scalar, spec((), jnp.int64),
+                    spec((), jnp.int64), spec((2,), jnp.uint32), spec((), jnp.int64), inv_eta)
     # the tile state is donated: the delay line is updated in place, not copied per chunk
     fn = jax.jit(functools.partial(_chunk, m=m, length=length, save_every=save_every, save_rows=save_rows),
                  donate_argnums=(0,))

@@ -60,7 +60,9 @@ from .._resources import check_memory, memory_limit
 from .._validation import as_float, check_integer, check_option, check_scalar, check_seed
 from ..errors import DivergenceError, InvalidArgumentError, InvalidTypeError, ResourceError
 from ..model.graph import as_weights, unchecked_laplacian
+from ..model.directed import as_directed_weights, directed_sigma, to_statespace
 from ..kernel.core import mode_variance
+from ..kernel.delay_system import delay_is_stable, delay_rightmost_roots
 from ..model.parameters import Platoon, check_platoon_parameters, resolve_platoon
 from ..kernel.stability import in_stability_region, stability_margin
 from ..risk.specs import Collision, Detachment, resolve_events
@@ -375,6 +377,114 @@ def _check_before_run(lam, q, g, tau, beta, dt, m):
 
 
 # --------------------------------------------------------------------------
+# directed platoons (riskdesign.model.directed): one state space, no modes
+# --------------------------------------------------------------------------
+
+# the pre-run checks on the Euler-Maruyama matrix of the gap recursion, by its size N (m + 1):
+# spectral radius up to this size, exact discrete covariance (the divergence scale) up to the smaller one
+_MAX_DIRECTED_RADIUS = 600
+_MAX_DIRECTED_LYAPUNOV = 200
+
+
+def _is_directed(weights, beta, pin, eta) -> bool:
+    """Whether ``simulate`` takes the directed route (else the symmetric, Theorem 2 one, unchanged)."""
+    if pin is not None or np.ndim(beta) > 0:
+        return True
+    try:
+        if np.any(np.asarray(eta, dtype=float) != 0):
+            return True
+    except (ValueError, TypeError):  # the directed validation names eta
+        return True
+    if hasattr(weights, "nodes") and hasattr(weights, "edges"):
+        return bool(getattr(weights, "is_directed", lambda: False)())
+    try:
+        arr = np.asarray(weights, dtype=float)
+    except (ValueError, TypeError):  # ragged or non-numeric: as_weights names the problem
+        return False
+    return arr.ndim == 2 and arr.shape[0] == arr.shape[1] and not np.array_equal(arr, arr.T)
+
+
+class _Directed(NamedTuple):
+    """A validated directed platoon: the vehicle matrices of the scan and the gap state space of the checks."""
+
+    weights: np.ndarray  # (n, n), weights[i, j]: vehicle i uses vehicle j
+    lap: np.ndarray  # L + diag(pin), L = diag(row sums) - weights: force = lap v + diag(beta) lap (x - d)
+    beta: np.ndarray  # (n,)
+    pin: np.ndarray | None  # (n,) weights on the reference (at the leader's target, v_r = 0)
+    eta: np.ndarray | None  # (n,) actuator lags (all > 0), None: double integrators
+    a0: np.ndarray
+    a1: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+
+def _directed(weights, g, tau, beta, eta, pin):
+    """Validate as :func:`riskdesign.directed_sigma` does (weights, beta, eta, pin, reachability)."""
+    ss = to_statespace(weights, g=g, tau=tau, beta=beta, eta=eta, pin=pin)
+    w = np.asarray(as_directed_weights(weights))
+    n = w.shape[0]
+    eta = np.broadcast_to(np.asarray(as_float(eta, "eta"), dtype=float), (n,)).copy()
+    beta = np.broadcast_to(np.asarray(as_float(beta, "beta"), dtype=float), (n,)).copy()
+    lap = np.diag(w.sum(axis=1)) - w
+    pin_vec = None
+    if pin is not None:
+        p = np.asarray(as_float(pin, "pin"), dtype=float)
+        pin_vec = np.eye(n)[n - 1] * p if p.ndim == 0 else p.copy()
+        lap = lap + np.diag(pin_vec)
+    return _Directed(w, lap, beta, pin_vec, None if np.all(eta == 0) else eta,
+                     *(np.asarray(x, dtype=float) for x in ss[:4]))
+
+
+def _em_matrix(model: _Directed, dt, m):
+    """Transition matrix of the gap recursion x_{k+1} = x_k + dt (A0 x_k + A1 x_{k-m}) on (x_k, ..., x_{k-m}).
+
+    It is the scan's vehicle recursion in gap coordinates (the linear map of
+    :mod:`riskdesign.model.directed`).
+    """
+    a0, a1 = model.a0, model.a1
+    size = a0.shape[0]
+    if m == 0:
+        return np.eye(size) + dt * (a0 + a1)
+    big = np.zeros((size * (m + 1), size * (m + 1)))
+    big[:size, :size] = np.eye(size) + dt * a0
+    big[:size, m * size:] += dt * a1
+    big[size:, :-size] = np.eye(size * m)
+    return big
+
+
+def _describe_roots(model: _Directed, tau):
+    """'' when the closed loop is exponentially stable, else its rightmost roots."""
+    if delay_is_stable(model.a0, model.a1, tau):
+        return ""
+    roots = delay_rightmost_roots(model.a0, model.a1, tau, k=2)
+    return "rightmost characteristic roots " + ", ".join(f"{complex(r):.4g}" for r in roots)
+
+
+def _check_directed(model: _Directed, g, tau, beta, pin, dt, m):
+    """Raise DivergenceError for an unstable closed loop or recursion; return a gap scale."""
+    shown = _describe_roots(model, tau)
+    if shown:
+        raise DivergenceError(
+            "simulate: expected a closed loop that is exponentially stable (every characteristic root with "
+            f"Re s < 0, rd.delay_is_stable), got {shown} (the simulation would diverge)")
+    size = model.a0.shape[0] * (m + 1)
+    if size <= _MAX_DIRECTED_RADIUS:
+        big = _em_matrix(model, dt, m)
+        radius = float(np.max(np.abs(np.linalg.eigvals(big))))
+        if radius >= 1.0:
+            raise DivergenceError(
+                f"dt: expected a step for which the Euler-Maruyama recursion is stable, got dt = {dt!r} "
+                f"(the closed loop is stable but the discretisation diverges): spectral radius={radius:.6g}; "
+                "reduce dt")
+        if size <= _MAX_DIRECTED_LYAPUNOV:
+            noise = np.zeros_like(big)
+            noise[:model.b.shape[0], :model.b.shape[0]] = dt * model.b @ model.b.T
+            cov = scipy.linalg.solve_discrete_lyapunov(big, noise)[:model.c.shape[1], :model.c.shape[1]]
+            return float(np.sqrt(np.max(np.diag(model.c @ cov @ model.c.T))))
+    return float(np.max(np.asarray(directed_sigma(model.weights, g=g, tau=tau, beta=model.beta, pin=pin))))
+
+
+# --------------------------------------------------------------------------
 # resources: memory and time, estimated before anything big is allocated
 # --------------------------------------------------------------------------
 
@@ -636,8 +746,9 @@ def _check_divergence(tile, sums, t_now, bound, unstable_rows):
 class _Run:
     """Runs a plan: tile by tile, chunk by chunk, with progress, Ctrl-C and divergence checks."""
 
-    def __init__(self, plan, start, consts, dt, bound, unstable_rows):
+    def __init__(self, plan, start, consts, dt, bound, unstable_rows, per_vehicle_beta=False, lag="none"):
         self.plan, self.start, self.consts, self.dt = plan, start, consts, dt
+        self.per_vehicle_beta, self.lag = per_vehicle_beta, lag
         self.bound, self.unstable_rows = bound, unstable_rows
         self.totals = _Totals(plan)
         shape = (plan.n_paths, plan.n_saved, plan.n - 1)
@@ -649,7 +760,8 @@ class _Run:
         p = self.plan
         rows = p.chunk // p.save_every + 2 if p.save_every else 1
         chunk = compiled_chunk(p.n, p.tile // 2, max(p.m, 1), m=p.m, length=p.chunk,
-                               save_every=p.save_every, save_rows=rows)
+                               save_every=p.save_every, save_rows=rows, per_vehicle_beta=self.per_vehicle_beta,
+                               lag=self.lag)
         with tqdm(total=p.n_tiles * p.n_steps, disable=not show_progress, desc="simulate",
                   unit="step", unit_scale=True, leave=False) as bar:
             run = lambda t: self._tile(chunk, t, interrupt, bar)  # noqa: E731
@@ -717,17 +829,21 @@ class _Run:
         )
 
 
-def _initial_tiles(lap, x_hist, v_hist, d_vec, beta, plan):
+def _initial_tiles(lap, x_hist, v_hist, d_vec, beta, plan, directed=False, lag=False):
     """``start(t)``: the state of tile t (every path starts from the same history) and the initial gap scale."""
     e_hist = x_hist - d_vec
-    force_hist = (v_hist + beta * e_hist) @ lap  # rows: t = -tau, ..., -dt, 0 (L symmetric)
+    if directed:  # rows: t = -tau, ..., 0 of L v + diag(beta) L e (beta a scalar or (n,))
+        force_hist = v_hist @ lap.T + (e_hist @ lap.T) * beta
+    else:
+        force_hist = (v_hist + beta * e_hist) @ lap  # rows: t = -tau, ..., -dt, 0 (L symmetric)
     pairs, rows = plan.tile // 2, max(plan.m, 1)
     # fresh device arrays for every tile: the chunk takes (donates) its input state
     as_pairs = lambda a: jnp.array(np.broadcast_to((a * (1 + 1j))[..., None], a.shape + (pairs,)))  # noqa: E731
 
     def start(t):
         code = jnp.zeros((plan.n - 1, pairs), jnp.int8)  # nobody starts inside a set
-        return TileState(as_pairs(e_hist[-1]), as_pairs(v_hist[-1]), code, as_pairs(force_hist[:rows]))
+        acc = as_pairs(np.zeros(plan.n)) if lag else None  # actuators start at rest
+        return TileState(as_pairs(e_hist[-1]), as_pairs(v_hist[-1]), code, as_pairs(force_hist[:rows]), acc)
 
     return start, float(np.max(np.abs(np.diff(e_hist, axis=1)), initial=0))
 
@@ -756,11 +872,12 @@ def _check_burn_in(burn_in, t_end):
     return value
 
 
-def _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batches, max_saved_bytes, max_seconds):
+def _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batches, max_saved_bytes, max_seconds,
+                  validate=as_weights):
     """The run's plan, after the saved-gaps, memory and time guards (nothing big is allocated yet)."""
     n = _vehicle_count(weights)
     if n is None or n < 2:
-        n = np.asarray(as_weights(weights)).shape[0]  # raises the precise error for bad input
+        n = np.asarray(validate(weights)).shape[0]  # raises the precise error for bad input
     n_saved = 0 if save_every is None else n_steps // save_every + 1
     if n_saved * n_paths * (n - 1) * 8 > max_saved_bytes:
         raise InvalidArgumentError(
@@ -782,18 +899,24 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
              g=None, tau=None, d=None, c=None, a=None, h=None, burn_in=None,
              save_every=None, x0=None, v0=0.0, n_batches=20,
              check_stability=True, divergence_bound=None, max_saved_bytes=2**30,
-             progress=None, max_seconds=None):
+             progress=None, max_seconds=None, eta=0.0, pin=None):
     r"""Simulate the platoon ``eq: sys0`` by Euler--Maruyama on many paths at once.
 
     Parameters
     ----------
-    weights : array_like (n, n) or networkx.Graph
-        Feedback gains :math:`k_{ij}` (Assumption 1).
+    weights : array_like (n, n), networkx.Graph or networkx.DiGraph
+        Feedback gains :math:`k_{ij}` (Assumption 1).  A ``DiGraph`` or a
+        non-symmetric matrix is a directed platoon
+        (:mod:`riskdesign.model.directed`: ``weights[i, j]`` is the weight with
+        which vehicle i + 1 uses vehicle j + 1, validated as by
+        :func:`riskdesign.directed_sigma`, including the directed spanning
+        tree); the force is then :math:`L\mathbf v + \mathrm{diag}(\beta)L(\mathbf x - \mathbf d)`
+        with :math:`L = \mathrm{diag}(W\mathbf 1) - W`.
     platoon : Platoon
         Noise intensity g, a single delay τ (a multiple of ``dt``) and the
         target gap d (:math:`d_i = i d`); or give the keywords ``g, tau, d``.
-    beta : float, keyword-only
-        Position gain.
+    beta : float or array_like (n,), keyword-only
+        Position gain, or per-vehicle gains :math:`\beta_i` (directed route).
     t_end, dt : float, keyword-only
         Horizon and step; ``ceil(t_end/dt)`` steps are taken.
     n_paths : int, keyword-only
@@ -836,6 +959,16 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
         Refuse, before anything is allocated, a run whose estimated time
         exceeds this; None (default): no limit (the progress bar shows the
         estimate; Ctrl-C stops the run cleanly).
+    eta : float or array_like (n,), keyword-only
+        Actuator lags :math:`\eta_i` (all 0: double integrators, default;
+        all > 0: :math:`\eta\dot a = -a + u`, :math:`\dot v = a + g\xi`,
+        actuators at rest at t = 0), as in :func:`riskdesign.directed_sigma`.
+        Directed route.
+    pin : None, float or array_like (n,), keyword-only
+        Weights :math:`p_i` on a noise-free reference at the leader's target
+        position, at rest (a float pins the leader only; gap statistics do not
+        depend on the reference's speed), as in :func:`riskdesign.directed_sigma`:
+        the matrix becomes :math:`L + \mathrm{diag}(p)`.  Directed route.
 
     Returns
     -------
@@ -846,11 +979,13 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     InvalidArgumentError
         Bad values (e.g. ``tau`` not a multiple of ``dt``, NaN anywhere,
         ``burn_in`` outside ``[0, t_end)``, a negative ``seed``, a too large
-        saved array, a bad initial function).
+        saved array, a bad initial function), bad per-vehicle ``beta``,
+        ``eta`` (e.g. some zero, some positive) or ``pin``.
     InvalidTypeError
         Wrong types (e.g. a non-integer ``n_paths``).
     InvalidGraphError
-        ``weights`` violates Assumption 1.
+        ``weights`` violates Assumption 1 (directed: a bad entry, no directed
+        spanning tree, or vehicles the pinned reference never reaches).
     ResourceError
         The estimated memory exceeds :func:`riskdesign.memory_limit` (half of
         the machine's memory by default; raise it with
@@ -858,7 +993,8 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
         estimated time exceeds ``max_seconds``; the message names the knob.
     DivergenceError
         Parameters outside S, an unstable time step, or a diverging run; the
-        message lists the unstable modes ``j, lambda_j*tau, beta*tau, margin``.
+        message lists the unstable modes ``j, lambda_j*tau, beta*tau, margin``
+        (directed: the rightmost characteristic roots).
     KeyboardInterrupt
         On Ctrl-C: the running chunk (about 0.25 s) finishes, then a one-line
         ``KeyboardInterrupt("simulate: interrupted at t = ...")`` is raised
@@ -877,6 +1013,16 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     >>> bool(np.all(np.abs(np.sqrt(res.gap_var) - 0.357) < 0.05))
     True
 
+    A directed platoon (predecessor following, per-vehicle gains):
+
+    >>> pf = rd.topologies.pf(3, 1.0)
+    >>> res = rd.simulate(pf, g=1.0, tau=0.1, beta=[0.5, 0.6, 0.7], d=1.0, t_end=50.0, dt=0.01,
+    ...                   n_paths=64, seed=0)
+    >>> est = rd.empirical_sigma(res)
+    >>> s = rd.directed_sigma(pf, g=1.0, tau=0.1, beta=[0.5, 0.6, 0.7])
+    >>> bool(np.all((est.lower < s) & (s < est.upper)))
+    True
+
     Notes
     -----
     The delayed term :math:`L(\mathbf v + \beta(\mathbf x - \mathbf d))` of
@@ -892,6 +1038,16 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     refused before anything is allocated (``docs/simulate.md``, "Memory and
     time model").
 
+    Directed platoons (``docs/simulate.md``, "Directed platoons") take the
+    same scan with the non-symmetric matrix; the pre-run checks are the
+    rightmost characteristic roots of the gap system
+    (:func:`riskdesign.delay_is_stable`) and the spectral radius of its
+    Euler--Maruyama matrix (when it has at most 600 rows).  With a lag the
+    actuator state :math:`a_{k+1} = a_k - (\Delta t/\eta)(a_k + F_{k-m})`
+    is integrated with the same step.  Symmetric weights with a scalar
+    ``beta``, no ``pin`` and no lag take the undirected route, exactly as
+    before.
+
     Noise: Philox4x32-10 counter-based bits and a float64 Box--Muller
     transform computed inside the scan (:mod:`riskdesign.simulation._noise`),
     keyed by ``seed``; the increments of path ``p`` depend only on ``seed``
@@ -901,9 +1057,16 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     ensure_float64()
     platoon = resolve_platoon(platoon, g=g, tau=tau, d=d, what="simulate")
     c, a, h = resolve_events(collision, detachment, c=c, a=a, h=h, defaults=_DEFAULT_EVENTS)
-    p = check_platoon_parameters(g=platoon.g, tau=platoon.scalar_tau("simulate"), beta=beta,
+    directed = _is_directed(weights, beta, pin, eta)
+    p = check_platoon_parameters(g=platoon.g, tau=platoon.scalar_tau("simulate"), beta=None if directed else beta,
                                  d=platoon.require_d("simulate"), c=c, a=a, h=h)
-    g, tau, beta, d, c, a, h = (float(p[k]) for k in ("g", "tau", "beta", "d", "c", "a", "h"))
+    g, tau, d, c, a, h = (float(p[k]) for k in ("g", "tau", "d", "c", "a", "h"))
+    model = None
+    if directed:  # the validation of rd.directed_sigma (weights, beta (n,), eta, pin, spanning tree)
+        model = _directed(weights, g, tau, beta, eta, pin)
+        beta = float(model.beta[0]) if np.all(model.beta == model.beta[0]) else model.beta
+    else:
+        beta = float(p["beta"])
     dt, t_end = check_scalar(dt, "dt", ">0"), check_scalar(t_end, "t_end", ">0")
     n_paths, n_batches = check_integer(n_paths, "n_paths", low=1), check_integer(n_batches, "n_batches", low=1)
     seed = check_seed(seed)
@@ -915,41 +1078,62 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     n_steps = max(1, math.ceil(t_end / dt - _STEP_TOL * t_end / dt))
     burn_in = _check_burn_in(burn_in, t_end)
     burn_steps = min(int(math.ceil(burn_in / dt - _STEP_TOL)), n_steps - 1)
-    plan = _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batches, max_saved, max_seconds)
+    plan = _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batches, max_saved, max_seconds,
+                         validate=as_directed_weights if directed else as_weights)
     show_progress = _show_progress(progress, plan)
-    return _simulate_planned(weights, plan, dict(g=g, tau=tau, beta=beta, d=d, c=c, a=a, h=h, dt=dt), seed,
-                             x0, v0, check_stability, bound, show_progress)
+    return _simulate_planned(weights, plan, dict(g=g, tau=tau, beta=beta, d=d, c=c, a=a, h=h, dt=dt, pin=pin), seed,
+                             x0, v0, check_stability, bound, show_progress, model)
 
 
-def _simulate_planned(weights, plan, par, seed, x0, v0, check_stability, bound, show_progress):
+def _simulate_planned(weights, plan, par, seed, x0, v0, check_stability, bound, show_progress, model=None):
     """Everything after the argument and resource checks, with Ctrl-C deferred to the next chunk end."""
     with _Interrupt() as interrupt:
         return _simulate_interruptible(weights, plan, par, seed, x0, v0, check_stability, bound, show_progress,
-                                       interrupt)
+                                       interrupt, model)
 
 
-def _simulate_interruptible(weights, plan, par, seed, x0, v0, check_stability, bound, show_progress, interrupt):
-    """Modes and stability checks, history, the run, the result."""
+def _simulate_interruptible(weights, plan, par, seed, x0, v0, check_stability, bound, show_progress, interrupt,
+                            model=None):
+    """Modes and stability checks, history, the run, the result (``model``: a directed platoon)."""
     g, tau, beta, d, dt, m = par["g"], par["tau"], par["beta"], par["d"], par["dt"], plan.m
-    lap, lam, q = _modes(weights)
-    scale = _check_before_run(lam, q, g, tau, beta, dt, m) if check_stability else 0.0
+    if model is None:
+        lap, lam, q = _modes(weights)
+        scale = _check_before_run(lam, q, g, tau, beta, dt, m) if check_stability else 0.0
+        unstable = lambda: _describe(_unstable_modes(lam, beta, tau))  # noqa: E731
+        weight_matrix = np.asarray(as_weights(weights))
+    else:
+        lap = model.lap
+        scale = _check_directed(model, g, tau, beta, par["pin"], dt, m) if check_stability else 0.0
+        unstable = lambda: _describe_roots(model, tau)  # noqa: E731
+        weight_matrix = model.weights
     hist_times = -tau + dt * np.arange(m + 1)
     d_vec = d * np.arange(1, plan.n + 1)
     x_hist = _history(x0, "x0", plan.n, hist_times, d_vec)
     v_hist = _history(v0, "v0", plan.n, hist_times, 0.0)
-    start, init_dev = _initial_tiles(lap, x_hist, v_hist, d_vec, beta, plan)
+    eta = None if model is None else model.eta
+    lag = "none" if eta is None else "uniform" if np.all(eta == eta[0]) else "per_vehicle"
+    inv_eta = {"none": None, "uniform": lambda: jnp.float64(1.0 / eta[0]),
+               "per_vehicle": lambda: jnp.asarray((1.0 / eta)[:, None])}[lag]
+    start, init_dev = _initial_tiles(lap, x_hist, v_hist, d_vec, beta, plan, directed=model is not None,
+                                     lag=eta is not None)
     bound = bound or _BOUND_FACTOR * (d + init_dev + (scale if math.isfinite(scale) else 0.0))
-    consts = Consts(jnp.asarray(lap), *(jnp.float64(x) for x in (dt, g * math.sqrt(dt), beta, d / par["c"] - d,
-                                                                 par["a"] * d - 1.0 / par["h"] - d)),
-                    jnp.int64(plan.burn_steps), jnp.int64(plan.n_steps), jnp.asarray(noise_key(seed)), jnp.int64(0))
-    run = _Run(plan, start, consts, dt, bound, lambda: _describe(_unstable_modes(lam, beta, tau)))
+    per_vehicle = np.ndim(beta) > 0
+    beta_const = jnp.asarray(np.asarray(beta, dtype=float)[:, None]) if per_vehicle else jnp.float64(beta)
+    consts = Consts(jnp.asarray(lap), *(jnp.float64(x) for x in (dt, g * math.sqrt(dt))), beta_const,
+                    *(jnp.float64(x) for x in (d / par["c"] - d, par["a"] * d - 1.0 / par["h"] - d)),
+                    jnp.int64(plan.burn_steps), jnp.int64(plan.n_steps), jnp.asarray(noise_key(seed)), jnp.int64(0),
+                    None if inv_eta is None else inv_eta())
+    run = _Run(plan, start, consts, dt, bound, unstable, per_vehicle_beta=per_vehicle, lag=lag)
     run.execute(show_progress, interrupt)
-    params = dict(weights=np.asarray(as_weights(weights)), **{k: par[k] for k in ("g", "tau", "beta", "d", "dt")},
+    extra = {} if model is None else dict(directed=True, eta=0.0 if eta is None else eta, pin=model.pin,
+                                          beta=beta if per_vehicle else float(beta))
+    params = dict(weights=weight_matrix, **{k: par[k] for k in ("g", "tau", "beta", "d", "dt")},
                   t_end=plan.n_steps * dt, n_paths=plan.n_paths, burn_in=plan.burn_steps * dt,
                   save_every=plan.save_every, c=par["c"], a=par["a"], h=par["h"], delay_steps=m,
                   n_steps=plan.n_steps, batch_steps=plan.chunk * plan.chunks_per_batch,
                   n_batches=len(run.totals.batches), x0=x_hist, v0=v_hist, tile_paths=plan.tile,
                   chunk_steps=plan.chunk, workers=plan.workers, noise="philox4x32-10 + box-muller (paths in pairs)")
+    params.update(extra)
     return run.result(seed, params, d)
 
 
