@@ -93,6 +93,32 @@ def test_unreachable_scheduler_fails_before_anything_is_written(tmp_path, monkey
     assert not (tmp_path / "out").exists()
 
 
+def test_scheduler_address_without_a_port_is_refused_at_once(tmp_path):
+    with pytest.raises(InvalidArgumentError, match=r"--scheduler: expected the address of a running Dask scheduler, "
+                                                   r"e\.g\. tcp://host:8786; 8787 is its dashboard, got 'nonsense'"):
+        run_experiment(SWEEP, tmp_path / "out", execution=ex.Execution(scheduler="nonsense"))
+
+
+def test_a_server_that_never_answers_is_not_a_scheduler(tmp_path, monkeypatch):
+    """E.g. the dashboard's port: it accepts the connection and never speaks Dask; one line, no hang."""
+    import socket
+    import threading
+
+    monkeypatch.setattr(ex, "CONNECT_TIMEOUT", 1)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    accepted = []
+    threading.Thread(target=lambda: accepted.append(server.accept()), daemon=True).start()
+    address = f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    start = time.monotonic()
+    with pytest.raises(InvalidArgumentError, match=r"--scheduler: cannot connect to 'tcp://127\.0\.0\.1:\d+'"):
+        run_experiment(SWEEP, tmp_path / "out", execution=ex.Execution(scheduler=address))
+    assert time.monotonic() - start < 30
+    assert not (tmp_path / "out").exists()
+    server.close()
+
+
 def test_cli_flags_reach_the_run(tmp_path, capsys):
     from riskdesign.app.cli import main
 

@@ -45,7 +45,9 @@ import hashlib
 import logging
 import os
 import pathlib
+import re
 import secrets
+import threading
 import traceback
 from typing import Any, Callable, Iterator, NamedTuple, Sequence
 
@@ -204,6 +206,44 @@ def _on_worker(function: Callable, argument, cache: str | None):
     return function(argument)
 
 
+def _connect(client_class, address: str):
+    """A client of the scheduler at ``address``, or one :class:`InvalidArgumentError` line; never hangs.
+
+    Every way a wrong address fails becomes the same error: no scheduler there
+    (a timeout), no port (Dask's ValueError), a server that is not Dask — one
+    that answers junk (read as an absurd frame length: a NumPy MemoryError) or
+    one that accepts and never answers, e.g. the dashboard's HTTP port (the
+    handshake's read timeout).  An address without a port is refused before
+    any connection is tried.
+    """
+    import dask
+
+    timeouts = {"distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT}s",
+                "distributed.comm.timeouts.tcp": f"{CONNECT_TIMEOUT}s"}
+    hint = "expected the address of a running Dask scheduler, e.g. tcp://host:8786; 8787 is its dashboard"
+    if not re.fullmatch(r"([a-z][a-z0-9+.-]*://)?[^\s/:]+(:\d+)", address.strip()):
+        raise InvalidArgumentError(f"--scheduler: {hint}, got {address!r}")
+    outcome = {}
+
+    def attempt():
+        try:
+            with dask.config.set(timeouts):
+                outcome["client"] = client_class(address, set_as_default=False, timeout=CONNECT_TIMEOUT)
+        except MemoryError as exc:
+            outcome["detail"] = f"not a Dask scheduler ({_error_line(exc)})"
+        except Exception as exc:  # noqa: BLE001 - whatever the address did, the user gets one line naming it
+            outcome["detail"] = _error_line(exc)
+
+    # a server that accepts and never answers can stall the handshake past every Dask timeout: wait in a thread
+    worker = threading.Thread(target=attempt, name="riskdesign-connect", daemon=True)
+    worker.start()
+    worker.join(CONNECT_TIMEOUT + 5)
+    if "client" in outcome:
+        return outcome["client"]
+    detail = outcome.get("detail", f"no Dask handshake within {CONNECT_TIMEOUT + 5} s")
+    raise InvalidArgumentError(f"--scheduler: cannot connect to {address!r}: {detail} ({hint})")
+
+
 def _error_line(exc: BaseException) -> str:
     return " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
 
@@ -292,11 +332,7 @@ class Pool:
         from distributed import Client, LocalCluster
 
         if self.execution.scheduler is not None:
-            try:
-                self._client = Client(self.execution.scheduler, set_as_default=False, timeout=CONNECT_TIMEOUT)
-            except (OSError, ValueError, TypeError) as exc:  # timeouts are OSErrors; bad addresses ValueErrors
-                raise InvalidArgumentError(f"--scheduler: cannot connect to {self.execution.scheduler!r}: "
-                                           f"{_error_line(exc)}") from None
+            self._client = _connect(Client, self.execution.scheduler)
         else:
             # one thread per worker: the units are single-threaded NumPy/XLA programs, and threads of one
             # worker would share its GIL; dashboard off (no port to allocate), quiet logs

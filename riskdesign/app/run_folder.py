@@ -490,11 +490,15 @@ def sigint_deferred() -> Iterator[None]:
 # ----------------------------------------------------------------------------- units of work
 @dataclasses.dataclass(frozen=True)
 class Unit:
-    """One independent unit of work: its output file name (in ``points/``), its key and its argument."""
+    """One independent unit of work: its output file name (in ``points/``), its key, its argument and a label.
+
+    ``label`` (e.g. ``"n=10 tau=0.1 family=path"``) names the unit in failure messages.
+    """
 
     name: str
     key: str
     argument: Any
+    label: str = ""
 
 
 def _decoded(value):
@@ -540,7 +544,7 @@ def run_units(folder, units: Sequence[Unit], work: Callable[[Any], dict], *, pro
         for outcome in pool.map(work, [units[i].argument for i in pending]):
             unit = units[pending[outcome.index]]
             if outcome.error is not None:
-                failed[unit.name] = outcome.error
+                failed[f"{unit.name} [{unit.label}]" if unit.label else unit.name] = outcome.error
             else:
                 atomic_write_text(directory / f"{unit.name}.json",
                                   json.dumps(to_jsonable({"key": unit.key, "result": outcome.result})))
@@ -559,8 +563,9 @@ def _failures(folder, failed: dict, total: int, what: str):
     more = f"; and {len(failed) - 5} more" if len(failed) > 5 else ""
     kept = total - len(failed)
     return TaskError(f"{len(failed)} of {total} {what} failed: {listed}{more}. The {kept} finished are kept in "
-                     f"{pathlib.Path(folder) / UNITS_DIR}; fix the cause and rerun with --resume to compute only the "
-                     f"failed ones (failed keys also in {STATE_FILE})", failed)
+                     f"{pathlib.Path(folder) / UNITS_DIR}: after a fault outside the config (a lost worker, a full "
+                     f"disk) rerun with --resume to compute only the failed ones; a changed config is a new run "
+                     f"(another --out, or --force) (failed units also in {STATE_FILE})", failed)
 
 
 def count_units(folder, pattern: str) -> int:

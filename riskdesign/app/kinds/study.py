@@ -62,8 +62,9 @@ STUDY = {
     "range": Field("int", default=2, low=1, doc="communication range r of the range family"),
     "edges_max_n": Field("int", default=50, low=2,
                          doc="points with more vehicles design one common gain on the family's links (and β)"),
-    "frontier": Field("list", default=[], item=Field("float", low=0.0),
-                      doc="μ values of each point's frontier chain (objective + μ Ξ), in sweep order; [] for none"),
+    "frontier": Field("list", default=None, nullable=True, item=Field("float", low=0.0),
+                      doc="μ values of each point's frontier chain (objective + μ Ξ), in sweep order; null (the "
+                          "default) for none"),
 }
 SECTIONS = {"design": (DESIGN, False), "study": (STUDY, True)}
 
@@ -161,7 +162,8 @@ def study_units(config) -> list:
         point = {"n": int(n), "tau": float(tau), "family": family}
         # the seed depends on the point only: adding a point or a frontier value leaves the others' starts alone
         seed = task_seed(config["seed"], f"n={point['n']} tau={point['tau']!r} family={family}")
-        units.append(Unit(f"point_{index:04d}", fingerprint({"config": base, "point": point}), {**point, "seed": seed}))
+        units.append(Unit(f"point_{index:04d}", fingerprint({"config": base, "point": point}), {**point, "seed": seed},
+                          label=f"n={point['n']} tau={point['tau']:g} family={family}"))
     return units
 
 
