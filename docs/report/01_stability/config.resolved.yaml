@@ -34,4 +34,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 5dfa90cee6e80c0c
-  started_utc: '2026-12-18T04:49:43Z'
+  started_utc: '2026-12-18T08:02:07Z'

@@ -38,4 +38,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 2106c891c094e95d
-  started_utc: '2026-12-18T04:49:51Z'
+  started_utc: '2026-12-18T08:02:14Z'

@@ -34,4 +34,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 93a87091417da062
-  started_utc: '2026-12-18T04:49:53Z'
+  started_utc: '2026-12-18T08:02:15Z'

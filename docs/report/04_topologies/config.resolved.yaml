@@ -60,4 +60,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 7f662fb2b40acef9
-  started_utc: '2026-12-18T04:50:25Z'
+  started_utc: '2026-12-18T08:02:28Z'

@@ -42,4 +42,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 72d612213110a584
-  started_utc: '2026-12-18T04:50:35Z'
+  started_utc: '2026-12-18T08:02:36Z'

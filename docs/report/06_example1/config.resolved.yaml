@@ -51,4 +51,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 8d14bce772933efc
-  started_utc: '2026-12-18T04:50:42Z'
+  started_utc: '2026-12-18T08:02:45Z'

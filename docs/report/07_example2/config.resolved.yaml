@@ -58,4 +58,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 89fc4598515124fd
-  started_utc: '2026-12-18T04:51:00Z'
+  started_utc: '2026-12-18T08:03:06Z'

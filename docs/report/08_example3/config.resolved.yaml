@@ -59,4 +59,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 8bc6c0db096f85c5
-  started_utc: '2026-12-18T04:51:02Z'
+  started_utc: '2026-12-18T08:03:08Z'

@@ -46,4 +46,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 32ef53bd13f066c4
-  started_utc: '2026-12-18T04:51:06Z'
+  started_utc: '2026-12-18T08:03:12Z'

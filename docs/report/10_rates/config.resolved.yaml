@@ -70,4 +70,4 @@ provenance:
   riskdesign_version: 0.1.0
   python: 3.11.7
   config_hash: 607c56e3b5b9ec6f
-  started_utc: '2026-12-18T04:51:16Z'
+  started_utc: '2026-12-18T08:03:23Z'

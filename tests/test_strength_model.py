@@ -1,0 +1,116 @@
+"""Strength tests of riskdesign.model (issue 16: mutation testing).
+
+Each test checks a value against an independent reference (mpmath quadrature
+of the mode variance integral, closed-form eigenvectors of small graphs), chosen
+to kill a mutant that the rest of the suite let survive.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import mpmath as mp
+import numpy as np
+import pytest
+
+import riskdesign as rd
+from riskdesign.model.covariance import sigma_unchecked
+
+
+def _mode_variance_by_quadrature(lam, beta, tau, dps=25):
+    r"""(1/2pi) int_R dw / |(iw)^2 + lam e^{-iw tau} (iw + beta)|^2 by mpmath; 1/(2 lam^2 beta) at tau = 0."""
+    with mp.workdps(dps):
+        lam, beta, tau = mp.mpf(lam), mp.mpf(beta), mp.mpf(tau)
+
+        def integrand(w):
+            return 1 / abs(-w**2 + lam * mp.expj(-w * tau) * (1j * w + beta)) ** 2
+
+        scale = mp.sqrt(lam * beta)
+        points = sorted({mp.mpf(0), scale / 2, scale, 2 * scale, lam / 2, lam, 2 * lam, 4 * lam})
+        if tau > 0:   # the oscillation of e^{-iw tau}: one piece per period up to 40 periods
+            points = sorted(set(points) | {k * mp.pi / tau for k in range(1, 41)})
+        return float(2 * mp.quad(integrand, points + [mp.inf]) / (2 * mp.pi))
+
+
+# ------------------------------------------------------------- covariance: n = 2, 2 components
+
+
+@pytest.mark.parametrize("k, tau, beta", [(1.0, 0.1, 2.0), (3.0, 0.2, 1.5), (0.7, 0.0, 0.8)])
+def test_two_vehicle_sigma_and_covariance_closed_form(k, tau, beta):
+    # n = 2: lambda_2 = 2k, q_2 = (1, -1)/sqrt(2), so Sigma_y = sigma^2 = 2 g^2 v(2k, beta, tau)
+    g = 1.3
+    w = np.array([[0.0, k], [k, 0.0]])
+    v = _mode_variance_by_quadrature(2 * k, beta, tau)
+    expected = g * np.sqrt(2 * v)
+    assert float(rd.sigma(w, g=g, tau=tau, beta=beta)[0]) == pytest.approx(expected, rel=1e-9)
+    cov = np.asarray(rd.gap_covariance(w, g=g, tau=tau, beta=beta))
+    assert cov.shape == (1, 1) and cov[0, 0] == pytest.approx(expected**2, rel=1e-9)
+
+
+def test_two_vehicle_platoon_outside_s_is_inf():
+    # lambda_2 tau = 2 * 10 * 0.1 = 2 > pi/2: the only mode is unstable
+    w = np.array([[0.0, 10.0], [10.0, 0.0]])
+    assert np.all(np.isinf(np.asarray(rd.sigma(w, g=1.0, tau=0.1, beta=1.0))))
+    assert np.all(np.isinf(np.asarray(rd.gap_covariance(w, g=1.0, tau=0.1, beta=1.0))))
+
+
+def test_exactly_two_components_traced_is_inf():
+    # blocks {0,1} and {2,3}: lambda_2 = 0, lambda_3 = lambda_4 = 2 (a flag that skips lambda_2 reads it as connected)
+    w = np.zeros((4, 4))
+    w[0, 1] = w[1, 0] = w[2, 3] = w[3, 2] = 1.0
+    out = jax.jit(sigma_unchecked)(jnp.asarray(w), 1.0, 0.1, 1.0)
+    assert np.all(np.isposinf(np.asarray(out)))
+    # the same with a tiny bridge is connected and finite
+    w[1, 2] = w[2, 1] = 1e-3
+    assert np.all(np.isfinite(np.asarray(jax.jit(sigma_unchecked)(jnp.asarray(w), 1.0, 0.1, 1.0))))
+
+
+def test_three_vehicle_path_full_covariance_closed_form():
+    # path 0-1-2, unit weights: lambda = 0, 1, 3; D q_2 = -(1, 1)/sqrt(2), D q_3 = (-3, 3)/sqrt(6)
+    g, tau, beta = 0.9, 0.15, 1.2
+    w = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    v2 = _mode_variance_by_quadrature(1.0, beta, tau)
+    v3 = _mode_variance_by_quadrature(3.0, beta, tau)
+    expected = g**2 * (v2 * 0.5 * np.ones((2, 2)) + v3 * 1.5 * np.array([[1.0, -1.0], [-1.0, 1.0]]))
+    np.testing.assert_allclose(np.asarray(rd.gap_covariance(w, g=g, tau=tau, beta=beta)), expected, rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta)),
+                               np.sqrt(np.diag(expected)), rtol=1e-9)
+
+
+@pytest.mark.parametrize("ratio, disconnected", [(0.85e-12, True), (1.2e-12, False)])
+def test_zero_eigenvalue_threshold_is_1e12_of_the_mean_eigenvalue(ratio, disconnected):
+    # documented: traced weights are disconnected when lambda_2 <= 1e-12 tr(L)/(n - 1).  A path 0-1-2 with
+    # weights 1 and eps has lambda_2 ~ 1.5 eps; lambda_2/mean is measured with numpy (abs. error ~1e-16)
+    eps = ratio / 1.5
+    w = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, eps], [0.0, eps, 0.0]])
+    lap = np.diag(w.sum(axis=1)) - w
+    measured = np.linalg.eigvalsh(lap)[1] / (np.trace(lap) / 2)
+    assert (measured <= 0.9e-12) if disconnected else (measured >= 1.1e-12)
+    out = np.asarray(jax.jit(sigma_unchecked)(jnp.asarray(w), 1.0, 0.1, 1.0))
+    if disconnected:
+        assert np.all(np.isposinf(out))
+    else:   # flag not set: no +inf; the weak gap is finite and huge (sigma_1 see the xfail below)
+        assert not np.any(np.isposinf(out)) and np.isfinite(out[1]) and out[1] > 1e10
+
+
+@pytest.mark.xfail(strict=True, reason="library bug (issue 16 report): D phi(L) D^T cancels, NaN for weak links")
+def test_sigma_of_a_weakly_connected_graph_is_never_nan():
+    # connected path, weights 1 and 1e-10/1.5: sigma_1 (the strong link) is O(1), but
+    # d_i + d_{i+1} - 2 offdiag of phi(L) (entries ~ v_2 ~ 1e19) rounds to a negative number
+    eps = 1e-10 / 1.5
+    w = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, eps], [0.0, eps, 0.0]])
+    assert np.all(np.isfinite(np.asarray(rd.sigma(w, g=1.0, tau=0.1, beta=1.0))))
+
+
+@pytest.mark.parametrize("which", ["g", "tau", "beta"])
+def test_a_single_nan_parameter_gives_nan_under_jit(which):
+    # an unknown input is never "unstable" (+inf) nor a value: NaN in g, tau or beta alone -> all NaN
+    w = jnp.asarray(np.array([[0.0, 1.0, 0.5], [1.0, 0.0, 1.0], [0.5, 1.0, 0.0]]))
+    args = {"g": 1.0, "tau": 0.1, "beta": 1.0}
+    args[which] = math.nan
+    out = jax.jit(sigma_unchecked)(w, args["g"], args["tau"], args["beta"])
+    assert np.all(np.isnan(np.asarray(out)))
+    cov = jax.jit(lambda g, tau, beta: rd.gap_covariance(w, g=g, tau=tau, beta=beta))(**args)
+    assert np.all(np.isnan(np.asarray(cov)))

@@ -1,0 +1,159 @@
+"""Strength tests of riskdesign.risk (issue 16: mutation testing).
+
+Each test checks a value against an independent reference (closed forms,
+scipy's erfinv, root-finding on the definition of the stability boundary,
+the minimum of f recomputed in tests/test_limits.py by Nelder-Mead on scipy
+quadrature), chosen to kill a mutant that the rest of the suite let survive.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.optimize
+import scipy.special
+import scipy.stats
+
+import riskdesign as rd
+from riskdesign.risk.limits import tradeoff_bound
+
+#: min over S of f and its argmin (tests/test_limits.py recomputes it by Nelder-Mead on scipy quadrature)
+F_MIN, S1_MIN, S2_MIN = 25.458860376, 1.1112778, 0.2178378
+
+
+def _vartheta(s2):
+    """Largest stable s1 at s2: the boundary root w cot w = s2 on (0, pi/2), s1 = w sin w."""
+    if s2 == 0:
+        return math.pi / 2
+    w = scipy.optimize.brentq(lambda w: w / math.tan(w) - s2, 1e-12, math.pi / 2 - 1e-15, xtol=1e-15, rtol=1e-15)
+    return w * math.sin(w)
+
+
+def _kappa(eps):
+    return float(scipy.special.erfinv(1 - 2 * eps))
+
+
+def _ratio(g, tau, d, eps):
+    """x* = sqrt(2) kappa_eps sigma*/d, sigma* = sqrt(f_min/pi) |g| tau^1.5."""
+    return math.sqrt(2) * _kappa(eps) * math.sqrt(F_MIN / math.pi) * abs(g) * tau**1.5 / d
+
+
+# ----------------------------------------------------------------- Theorem 7 (tradeoff_bound)
+
+
+@pytest.mark.parametrize("n", [2, 3, 7])
+def test_theorem7_leading_term_printed(n):
+    # tiny noise: alpha_m ~ x*^m with x* ~ 1e-7, c = 1: E^C = x*^2, so the bound is
+    # x* sqrt(n tau 2 (n - 1)/pi) to ~1e-7 (x* in closed form)
+    tau, g, d, eps = 0.1, 1e-6, 1.0, 0.05
+    x = _ratio(g, tau, d, eps)
+    b = tradeoff_bound(n=n, g=g, tau=tau, d=d, c=1.0, eps=eps)
+    assert b.lead == pytest.approx(2 * (n - 1) / math.pi, rel=1e-15)
+    assert b.value == pytest.approx(x * math.sqrt(n * tau * 2 * (n - 1) / math.pi), rel=1e-5)
+    assert not b.sharpened
+
+
+@pytest.mark.parametrize("n, beta", [(2, 1.0), (4, 3.0)])
+def test_theorem7_leading_term_sharpened(n, beta):
+    # with beta: lead = (n - 1)/vartheta(beta tau), vartheta from the boundary of S by root-finding
+    tau, g, d, eps = 0.1, 1e-6, 1.0, 0.05
+    b = tradeoff_bound(n=n, g=g, tau=tau, d=d, c=1.0, eps=eps, beta=beta)
+    lead = (n - 1) / _vartheta(beta * tau)
+    assert b.lead == pytest.approx(lead, rel=1e-12)
+    # the sharpened ratio uses min_{s1} f at s2 = beta tau >= f_min: x* only bounded below here
+    assert b.ratio >= _ratio(g, tau, d, eps) * (1 - 1e-9)
+    assert b.value == pytest.approx(b.ratio * math.sqrt(n * tau * lead), rel=1e-5)
+    assert b.sharpened
+
+
+@pytest.mark.parametrize("g, tau, d, eps", [(0.5, 0.1, 1.0, 0.05), (1.3, 0.2, 2.5, 0.01)])
+def test_theorem7_ratio_and_e_c(g, tau, d, eps):
+    # x* = sqrt(2) kappa sigma*/d, sigma* = sqrt(f_min/pi) |g| tau^1.5; E^C = (1 - c + c max((c-1)/c, x*))^2
+    ratio = _ratio(g, tau, d, eps)
+    for c in (1.0, 1.05, 2.0):
+        b = tradeoff_bound(n=3, g=g, tau=tau, d=d, c=c, eps=eps)
+        assert b.ratio == pytest.approx(ratio, rel=1e-8)
+        x = max((c - 1) / c, ratio)
+        assert b.e_c == pytest.approx((1 - c + c * x) ** 2, rel=1e-8, abs=1e-300)
+
+
+def test_theorem7_terms_within_their_bracket_and_tail_closed_form():
+    # 2(n-1)/pi (m+1) x*^m <= alpha_m <= B(s_min) (m+1) x*^m; the bracketed tail is sum_{m>M} (m+1) x*^m
+    n, tau, g, d, eps = 4, 0.1, 0.8, 1.0, 0.05
+    b = tradeoff_bound(n=n, g=g, tau=tau, d=d, c=1.0, eps=eps, m_max=6)
+    x = b.ratio
+    b_low = 2 * (n - 1) / math.pi
+    b_high = 1 / S1_MIN + (n - 2) / _vartheta(S2_MIN)
+    assert 1 <= len(b.alphas) <= 6
+    for m, alpha in enumerate(b.alphas, start=1):
+        base = (m + 1) * x**m
+        assert b_low * base * (1 - 1e-9) <= alpha <= b_high * base * (1 + 1e-6)
+    big_m = len(b.alphas)
+    tail = sum((m + 1) * x**m for m in range(big_m + 1, big_m + 400))
+    assert b.tail_low == pytest.approx(b_low * tail, rel=1e-9)
+    assert b.tail_high == pytest.approx(b_high * tail, rel=1e-6)
+    assert b.value == pytest.approx(math.sqrt(n * tau * b.e_c * (b.lead + sum(b.alphas) + b.tail_low)), rel=1e-12)
+    assert b.value_upper == pytest.approx(math.sqrt(n * tau * b.e_c * (b.lead + sum(b.alphas) + b.tail_high)),
+                                          rel=1e-12)
+
+
+# ----------------------------------------------------------------- value at risk (collision)
+
+
+def _collision_risk_by_definition(sigma, d, c, eps):
+    """inf{delta > 0 : P(y < d/(delta + c)) < eps}, y ~ N(d, sigma^2), by scipy's normal quantile.
+
+    P(y < t) < eps iff t < d + sigma q_eps (q_eps = norm.ppf(eps)); with t = d/(delta + c) the set of
+    admissible delta is (d/(d + sigma q_eps) - c, inf) when d + sigma q_eps > 0, else empty.
+    """
+    bound = d + sigma * scipy.stats.norm.ppf(eps)
+    if bound <= 0:
+        return math.inf
+    return max(0.0, d / bound - c)
+
+
+@pytest.mark.parametrize("eps", [0.01, 0.05, 0.3, 0.5, 0.7])
+@pytest.mark.parametrize("c", [1.0, 1.5])
+def test_collision_risk_matches_the_definition_on_a_grid(eps, c):
+    d = 1.3
+    sigmas = np.array([0.0, 0.05, 0.2, 0.35, 0.5, 0.9, 2.0, 10.0])
+    expected = np.array([_collision_risk_by_definition(s, d, c, eps) for s in sigmas])
+    value = np.asarray(rd.collision_risk(sigmas, d=d, c=c, eps=eps))
+    finite = np.isfinite(expected)
+    assert np.array_equal(np.isfinite(value), finite)
+    np.testing.assert_allclose(value[finite], expected[finite], rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("eps", [0.5, 0.7])
+@pytest.mark.parametrize("c", [1.0, 2.0])
+def test_collision_thresholds_are_inf_when_kappa_is_not_positive(eps, c):
+    # eps >= 1/2: the risk is 0 for every finite sigma, no branch point: (inf, inf), never NaN (c = 1: inf * 0)
+    s0, s_inf = (float(x) for x in rd.collision_sigma_thresholds(1.0, c, eps))
+    assert s0 == math.inf and s_inf == math.inf
+    assert float(rd.collision_risk(3.0, d=1.0, c=c, eps=eps)) == 0.0
+
+
+@pytest.mark.parametrize("c", [1.0, 1.25, 3.0])
+def test_collision_thresholds_closed_form(c):
+    # sigma_inf = d / (-q_eps), sigma_0 = sigma_inf (c - 1)/c, q_eps = norm.ppf(eps) (scipy)
+    d, eps = 0.8, 0.02
+    s_inf = d / -scipy.stats.norm.ppf(eps)
+    s0, s_i = (float(x) for x in rd.collision_sigma_thresholds(d, c, eps))
+    assert s_i == pytest.approx(s_inf, rel=1e-13)
+    assert s0 == pytest.approx(s_inf * (c - 1) / c, rel=1e-13, abs=1e-300)
+
+
+def test_collision_risk_exactly_zero_at_the_zero_threshold_and_never_zero_below_the_infinite_one():
+    # at sigma_0 = d (c - 1)/(c sqrt2 kappa) the definition gives 1/m - c = 0 exactly (m = 1/c): the
+    # computed risk must be 0.0, not a rounding residue; a few ulps below sigma_inf = d/(sqrt2 kappa)
+    # the margin may round to 0: the risk is then +inf or huge, never the "safe" 0
+    for d in (0.3, 0.7, 1.0, 1.3, 2.9):
+        for c in (1.1, 1.3, 1.7, 2.3, 3.9):
+            for eps in (0.003, 0.01, 0.05, 0.2, 0.37):
+                s0, s_inf = (float(x) for x in rd.collision_sigma_thresholds(d, c, eps))
+                assert float(rd.collision_risk(s0, d=d, c=c, eps=eps)) == 0.0
+                below = np.nextafter(s_inf, 0.0) * np.array([1.0, 1 - 2e-16, 1 - 4e-16])
+                risk = np.asarray(rd.collision_risk(below, d=d, c=c, eps=eps))
+                assert np.all(risk > 1e12)
