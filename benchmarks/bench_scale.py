@@ -1,8 +1,9 @@
 """Scale-out: ``riskdesign run --workers 2`` against the in-process run of the same 40-point study, side by side.
 
-The study (written to a temporary folder) designs a 10-vehicle platoon on
-the path family at 40 delays τ ∈ [0.03, 0.2], each point with its frontier
-chain (four μ values; about 2–3 s of solver work per point) — 40
+The study (written to a temporary folder) designs a 24-vehicle platoon whose
+radios reach two vehicles either way (the ``range`` family, 45 links) at 40
+delays τ ∈ [0.03, 0.2], each point with its frontier chain (four μ values;
+a few seconds of solver work per point) — 40
 independent units of work, as in a delay sweep of a design study.  Each
 worker process pays a one-off ≈ 5 s (import, tracing, loading the compiled
 solver from the cache) on its first unit, so the speed-up grows with the
@@ -48,7 +49,8 @@ def study_config(points: int) -> dict:
             "platoon": {"n": 10, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.0},
             "risk": {"c": 1.5, "eps_collision": 0.05}, "graph": {"k": 0.5},
             "design": {"objective": "max_collision"},
-            "study": {"n": [10], "tau": taus, "family": ["path"], "frontier": [0.0005, 0.001, 0.005, 0.01]},
+            "study": {"n": [24], "tau": taus, "family": ["range"], "range": 2,
+                      "frontier": [0.0005, 0.001, 0.005, 0.01]},
             "output": {"figures": False, "graphml": False}}
 
 

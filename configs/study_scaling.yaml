@@ -4,8 +4,8 @@
 #   riskdesign run configs/study_scaling.yaml --out results/scaling --workers 2        # 2 local processes
 #   riskdesign run configs/study_scaling.yaml --out results/scaling --scheduler tcp://HOST:8786   # a cluster
 # (docs/cluster.md: SLURM/PBS with dask-jobqueue).  Interrupted runs continue with --resume.
-# Cost: the per-link designs (n <= 50) take seconds each; the common-gain designs of n = 200 and 500
-# minutes each (docs/cluster.md has the measured times): the whole study is hours on one 2-core machine.
+# Cost: the per-link designs (n <= 50) take seconds each; the common-gain designs of n = 100, 200, 500
+# tens of seconds each (n = 500 path, one gain: 45 s cold on a loaded 2-core machine, 2026-12-18).
 experiment: study
 name: scaling
 seed: 0
