@@ -69,7 +69,7 @@ def test_shipped_configs_validate(path):
     (_with("graph", weight=[2.0, 1.0]), r"graph\.weight: expected \[low, high\] with low <= high"),
     ({**BASE, "colour": 1}, r"colour: unknown key"),
     ({**BASE, "experiment": "optimise"}, r"experiment: expected one of \['evaluate', 'frontier', 'optimize', "
-                                         r"'paper_beyond', .*'simulate', 'sweep'\], got 'optimise'"),
+                                         r"'paper_beyond', .*'simulate', 'study', 'sweep'\], got 'optimise'"),
     ({"platoon": BASE["platoon"]}, r"experiment: required key is missing"),
     ({"experiment": "optimize"}, r"platoon: required section is missing"),
     ({"experiment": "frontier", "platoon": BASE["platoon"]}, r"frontier: required section is missing"),

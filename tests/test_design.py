@@ -350,7 +350,10 @@ def test_one_common_gain_and_beta_match_an_independent_optimiser(family):
     (dict(objective=3), InvalidTypeError, r"objective: expected a name or a non-empty mapping"),
     (dict(beta0=-1.0), InvalidArgumentError, r"beta0: expected a value > 0, got -1.0"),
     (dict(allowed=np.ones((3, 3), bool)), InvalidGraphError, r"allowed: expected shape \(6, 6\)"),
-    (dict(allowed=np.triu(np.ones((6, 6), bool), 1)), InvalidGraphError, r"allowed: expected a symmetric mask"),
+    # a non-symmetric mask asks for a directed design (riskdesign.design.directed): the symmetric start does not fit
+    (dict(allowed=np.triu(np.ones((6, 6), bool), 1)), InvalidGraphError,
+     r"allowed: expected to contain the start's links, got w0\[2, 1\] > 0 .*give a symmetric mask for an "
+     r"undirected one"),
     (dict(allowed=np.zeros((6, 6), bool)), InvalidGraphError, r"allowed: expected a connected set"),
     (dict(constraints="tight"), InvalidArgumentError, r"constraints: expected a riskdesign.DesignConstraints"),
     (dict(options={"tol": 1}), InvalidArgumentError, r"options: expected a riskdesign.DesignOptions"),

@@ -138,7 +138,7 @@ def test_every_imported_third_party_package_is_a_declared_dependency():
     """Imports of riskdesign/ (lazy ones included) need a run-time dependency; optax, unused, is not one."""
     declared = set(_floors(PYPROJECT["project"]["dependencies"])) | {"yaml", "jaxlib"}
     # riskdesign.model.directed: to_control() only; riskdesign.app.execution: --workers / --scheduler only
-    optional = {"control", "distributed"}
+    optional = {"control", "distributed", "dask"}
     for extra in ("dask", "test"):
         assert "distributed" in _floors(PYPROJECT["project"]["optional-dependencies"][extra])
     found = set().union(*(_imported_top_level_names(p) for p in ROOT.glob("riskdesign/**/*.py")))

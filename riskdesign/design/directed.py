@@ -350,7 +350,8 @@ def _mask(allowed, w0: np.ndarray, order) -> np.ndarray:
     if np.any((w0 > 0) & ~mask):
         i, j = np.argwhere((w0 > 0) & ~mask)[0]
         raise InvalidGraphError(f"allowed: expected to contain the start's links, got w0[{i + 1}, {j + 1}] > 0 "
-                                "on a link that is not allowed")
+                                "on a link that is not allowed (a non-symmetric allowed mask asks for a directed "
+                                "design; give a symmetric mask for an undirected one)")
     return mask
 
 
