@@ -323,12 +323,11 @@ def _one_gain_jacobian(cache: _Cache, lay: Layout, p, kernel):
         jnp.array([[jnp.sum(k0), 0.0], [p["rho_links"] @ k0, 0.0], [0.0, 1.0],
                    [0.0, p["tau"] * cache.bound[1]]]),
     ], axis=0)
-    n_b, n_t = int(lay.free_beta), len(lay.max_terms)
+    n_t = len(lay.max_terms)
     to_z = jnp.zeros((2, lay.n_vars)).at[0, 0].set(1.0)
     if lay.free_beta:
         to_z = to_z.at[1, 1].set(p["beta_scale"])
     dt = jnp.zeros((n_t, lay.n_vars)).at[:, lay.n_vars - n_t:].set(jnp.eye(n_t))
-    del n_b
     return jnp.concatenate([on_zb @ to_z, dt], axis=0), (None, dsig_dbeta, kernel, None)
 
 

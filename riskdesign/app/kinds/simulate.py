@@ -203,12 +203,7 @@ def validation_table(cfg, *, out_dir=None, pool=None):
     work = functools.partial(validation_row, cfg)
     if out_dir is None:
         with Pool() as own:
-            pool = pool or own
-            outcomes = sorted(pool.map(work, items))
-        for outcome in outcomes:
-            if outcome.error is not None:
-                raise RuntimeError(f"Monte Carlo batch {items[outcome.index][1]!r}: {outcome.error}")
-        return [o.result for o in outcomes]
+            return (pool or own).map_in_order(work, items)
     base = fingerprint(cfg)
     units = [Unit(f"mc_{i:02d}", fingerprint({"config": base, "batch": name}), (i, name)) for i, name in items]
     return run_units(out_dir, units, work, pool=pool, what="Monte Carlo batches")
