@@ -165,6 +165,15 @@ def test_one_pending_unit_does_not_start_a_cluster():
     with ex.Pool(ex.Execution(workers=2)) as pool:
         assert [o.result for o in pool.map(_square, [3])] == [9]
         assert pool._client is None  # the 1-unit run stays in-process: no cluster start-up
+        assert pool.placement().startswith("in-process (2 local workers requested")
+
+
+def test_run_json_says_where_a_one_point_run_ran(tmp_path):
+    one_point = {**SWEEP, "sweep": {"parameter": "scale", "values": [1.0]}}
+    run_experiment(one_point, tmp_path / "one", quiet=True, execution=ex.Execution(workers=2))
+    recorded = json.loads((tmp_path / "one" / rf.STATE_FILE).read_text())["execution"]
+    assert recorded == ("in-process (2 local workers requested; at most one unit of work at a time: "
+                        "no cluster started)")
 
 
 def test_failed_units_are_named_and_the_others_kept(tmp_path):
@@ -197,6 +206,41 @@ def test_local_cluster_maps_every_unit(pool):
     by_index = {o.index: o for o in outcomes}
     assert by_index[3].error == "ValueError: three is not allowed"
     assert [by_index[i].result for i in range(8) if i != 3] == [i * i for i in range(8) if i != 3]
+
+
+def _sigint_handler(_):
+    import signal
+
+    return signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+
+
+def test_local_workers_leave_ctrl_c_to_the_client(pool):
+    # Ctrl-C reaches the whole process group: the workers ignore it (no traceback per worker) ...
+    assert all(o.result for o in pool.map(_sigint_handler, [0, 1, 2, 3]))
+    import signal
+
+    # ... and the client's own handler is back after the cluster start
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def _where_am_i(_):
+    import os
+    import time
+
+    from distributed import get_worker
+
+    time.sleep(0.2)  # long enough for both workers to get units
+    return get_worker().name, tuple(sorted(os.sched_getaffinity(0)))
+
+
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2,
+                    reason="needs Linux and two usable CPUs")
+def test_local_workers_are_pinned_to_one_cpu_each(pool):
+    # one XLA thread pool per core instead of 2 workers x 2 threads fighting over 2 cores
+    placed = dict(o.result for o in pool.map(_where_am_i, range(8)))
+    assert all(len(cpus) == 1 for cpus in placed.values())
+    if len(placed) == 2:
+        assert len(set(placed.values())) == 2
 
 
 def test_killed_worker_task_is_retried(pool, tmp_path):

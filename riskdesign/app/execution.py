@@ -40,6 +40,7 @@ May import: everything below the app layer (Dask only inside :class:`Pool`).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import logging
@@ -47,6 +48,7 @@ import os
 import pathlib
 import re
 import secrets
+import signal
 import threading
 import traceback
 from typing import Any, Callable, Iterator, NamedTuple, Sequence
@@ -197,10 +199,33 @@ def _active_cache() -> str | None:
     return jax.config.jax_compilation_cache_dir or cache_directory()
 
 
-def _on_worker(function: Callable, argument, cache: str | None):
-    """What a worker runs: the client's compilation cache and float64 first, then the unit."""
+def _pin_local_worker(cpus: tuple) -> None:
+    """Pin this local worker to one CPU of ``cpus`` (by its number) before XLA starts its thread pool.
+
+    XLA sizes its intra-op thread pool by the CPUs a process may use: unpinned,
+    N workers on N cores run 2N compute threads whose spin-waits steal each
+    other's cores.  Pinned, each worker runs on its own core (measured on
+    2 cores under load, a 40-point study: 43-45 s unpinned, 31-34 s pinned;
+    benchmarks/bench_scale.py).  Once per worker process.
+    """
+    if not cpus or getattr(_pin_local_worker, "done", False):
+        return
+    _pin_local_worker.done = True
+    from distributed import get_worker
+
+    try:
+        number = int(get_worker().name)
+    except (TypeError, ValueError):  # pragma: no cover - a worker not named by LocalCluster
+        return
+    # the calling thread (Dask's executor thread) starts XLA's threads: they inherit its CPU set
+    os.sched_setaffinity(0, {cpus[number % len(cpus)]})
+
+
+def _on_worker(function: Callable, argument, cache: str | None, cpus: tuple = ()):
+    """What a worker runs: its CPU (local workers), the client's compilation cache and float64, then the unit."""
     from .._config import ensure_float64
 
+    _pin_local_worker(cpus)
     enable_compilation_cache(cache or "")
     ensure_float64()
     return function(argument)
@@ -248,6 +273,24 @@ def _error_line(exc: BaseException) -> str:
     return " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
 
 
+@contextlib.contextmanager
+def _workers_ignore_sigint() -> Iterator[None]:
+    """Processes started inside inherit an ignored SIGINT (kept across exec; Python leaves it ignored).
+
+    Ctrl-C in a terminal reaches the whole process group: without this every
+    local worker printed its own KeyboardInterrupt traceback while the client
+    was already stopping them (the client handles Ctrl-C and closes the cluster).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class Pool:
     """Runs units of work for one run; a context manager that stops what it started.
 
@@ -263,6 +306,7 @@ class Pool:
         self.execution = EMBEDDED if execution is None else execution
         self._cluster = None
         self._client = None
+        self._distributed_units = 0  # units sent to workers so far (0: everything ran in-process)
 
     def __enter__(self) -> "Pool":
         if self.execution.scheduler is not None:
@@ -296,6 +340,25 @@ class Pool:
             yield from self._serial(function, arguments)
             return
         yield from self._distributed(function, arguments)
+
+    def placement(self) -> str:
+        """Where this pool's units really ran, for ``run.json``: the execution, or why it stayed in-process.
+
+        ``--workers N`` with at most one pending unit computes it in-process
+        (no cluster start-up), and the record should say so.
+
+        Examples
+        --------
+        >>> from riskdesign.app.execution import Execution, Pool
+        >>> Pool().placement()
+        'in-process'
+        >>> Pool(Execution(workers=2)).placement()
+        'in-process (2 local workers requested; at most one unit of work at a time: no cluster started)'
+        """
+        if self.execution.embedded or self._distributed_units:
+            return self.execution.describe()
+        return (f"in-process ({self.execution.describe()} requested; at most one unit of work at a time: "
+                "no cluster started)")
 
     def map_in_order(self, function: Callable[[Any], Any], arguments: Sequence) -> list:
         """``[function(a) for a in arguments]`` on this pool (e.g. ``map_starts`` of :func:`riskdesign.optimize`).
@@ -337,9 +400,10 @@ class Pool:
             # one thread per worker: the units are single-threaded NumPy/XLA programs, and threads of one
             # worker would share its GIL; dashboard off (no port to allocate), quiet logs
             try:
-                self._cluster = LocalCluster(n_workers=self.execution.workers, threads_per_worker=1,
-                                             processes=True, dashboard_address=None, silence_logs=logging.ERROR,
-                                             scheduler_kwargs={"dashboard_address": ":0"})  # HTTP server: any port
+                with _workers_ignore_sigint():
+                    self._cluster = LocalCluster(n_workers=self.execution.workers, threads_per_worker=1,
+                                                 processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+                                                 scheduler_kwargs={"dashboard_address": ":0"})  # any HTTP port
             except (RuntimeError, OSError) as exc:
                 raise InvalidArgumentError(
                     f"--workers: cannot start {self.execution.workers} local worker processes ({_error_line(exc)}); "
@@ -348,15 +412,29 @@ class Pool:
             self._client = Client(self._cluster, set_as_default=False)
         return self._client
 
+    def _worker_cpus(self) -> tuple:
+        """The CPUs local workers are pinned to (one each), or () when they are not pinned.
+
+        Only a cluster this pool started (``--workers N``) on a Linux machine
+        with at least N usable CPUs; never workers of a ``--scheduler``.
+        """
+        if self._cluster is None or not hasattr(os, "sched_setaffinity"):
+            return ()
+        cpus = tuple(sorted(os.sched_getaffinity(0)))
+        return cpus if len(cpus) >= self.execution.workers else ()
+
     def _distributed(self, function, arguments) -> Iterator[Outcome]:
         from distributed import as_completed
 
         client = self.client()
+        self._distributed_units += len(arguments)
         run = secrets.token_hex(4)  # unique task keys: an existing cluster may still hold another run's
         cache = _active_cache()
+        cpus = self._worker_cpus()
         futures = {}
         for index, argument in enumerate(arguments):
-            future = client.submit(_on_worker, function, argument, cache, key=f"riskdesign-{run}-{index}", pure=False)
+            future = client.submit(_on_worker, function, argument, cache, cpus, key=f"riskdesign-{run}-{index}",
+                                   pure=False)
             futures[future] = index
         try:
             for future in as_completed(list(futures), loop=client.loop):

@@ -294,7 +294,7 @@ def reproduce(out_dir, *, quick: bool = False, quiet: bool = False, config_dir=N
             summaries = []
             result = rf.record(out, state, lambda: _run_all(out, configs, summaries, quick=quick, quiet=quiet,
                                                             resume=decision.action == "resume", pool=pool),
-                               lambda exc: _interrupted(out, len(summaries), len(configs)))
+                               lambda exc: _interrupted(out, len(summaries), len(configs)), placement=pool.placement)
     return dict(result, report=pathlib.Path(result["report"]), html=pathlib.Path(result["html"]))
 
 

@@ -431,8 +431,12 @@ def _finish(folder, state, status, **fields) -> None:
 
 
 def record(folder, state: dict, work: Callable[[], dict], interrupted: Callable[[BaseException], str], *,
-           flag: str = "--out") -> dict:
+           flag: str = "--out", placement: Callable[[], str] | None = None) -> dict:
     """``work()`` with its outcome in ``run.json``: complete (with the summary), interrupted or failed.
+
+    ``placement()`` (e.g. :meth:`riskdesign.app.execution.Pool.placement`)
+    replaces ``state["execution"]`` (what was asked) by where the work really
+    ran, once it has run.
 
     Raises
     ------
@@ -444,7 +448,11 @@ def record(folder, state: dict, work: Callable[[], dict], interrupted: Callable[
     folder = pathlib.Path(folder)
     start, cpu = time.perf_counter(), time.process_time()
     try:
-        summary = work()
+        try:
+            summary = work()
+        finally:
+            if placement is not None:
+                state = {**state, "execution": placement()}
     except KeyboardInterrupt as exc:
         message = interrupted(exc)
         _finish(folder, state, "interrupted", message=message)

@@ -313,7 +313,7 @@ def execute(module, config, out_dir, *, quiet=False, resume=False, force=False, 
             raise rf.os_error(exc, f"--out {out}") from exc
         enable_compilation_cache()
         summary = rf.record(out, state, lambda: _call_kind(module, config, out, quiet, pool),
-                            lambda exc: interrupted_message(module, config, out, exc))
+                            lambda exc: interrupted_message(module, config, out, exc), placement=pool.placement)
         return RunOutcome(summary, False)
 
 

@@ -504,9 +504,11 @@ _CHUNK_SECONDS = 0.25
 _TILE_ELEMENTS = 10_000
 _MIN_TILE_PATHS = 256
 # tiles run concurrently on up to this many threads (XLA releases the GIL); a run is split into
-# more tiles for that only if each keeps at least _MIN_SPLIT_PATHS paths
+# more tiles for that only if each keeps at least _MIN_SPLIT_PATHS paths (100 paths on 2 threads,
+# measured on 2 cores: n = 10 1.5x, n = 50 1.4x faster split in two tiles than as one; at 128
+# the 100-path runs stayed on one thread)
 _MAX_WORKERS = 4
-_MIN_SPLIT_PATHS = 128
+_MIN_SPLIT_PATHS = 32
 _FLOAT = 8.0
 
 
