@@ -150,3 +150,17 @@ def test_validation():
         rational.rational_coefficients(0.5, variant="pade")
     with pytest.raises(InvalidArgumentError, match="weight: expected one of"):
         rational.rational_error([0.5], weight="l1")
+
+
+def test_first_call_under_vmap_builds_the_table():
+    # the table is built on first use; a first use inside vmap used to fail (a batched tracer
+    # reached NumPy): a fresh process, so that no earlier test has built it
+    import subprocess
+    import sys
+
+    code = ("import jax, jax.numpy as jnp, riskdesign as rd\n"
+            "out = jax.vmap(lambda a, b: rd.f(a, b, method='rational'))(jnp.array([1.0, 1.1]), jnp.array([0.2, 0.22]))\n"
+            "ref = [rd.f(1.0, 0.2, method='quadrature'), rd.f(1.1, 0.22, method='quadrature')]\n"
+            "assert max(abs(float(o) / float(r) - 1) for o, r in zip(out, ref)) < 1e-6, (out, ref)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]

@@ -49,6 +49,7 @@ coefficient table on an :math:`s_2` grid with cubic interpolation.
 from __future__ import annotations
 
 import functools
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -278,6 +279,30 @@ def _table():
     return grid, _fit_batch(grid, "corrected", "relative", _N_NODES)[0]
 
 
+def _table_outside_traces() -> None:
+    """Compute the table once, eagerly, whatever trace (jit, vmap, grad) the caller is in.
+
+    JAX's trace state is per thread, so the table is computed in a helper
+    thread: ``jax.ensure_compile_time_eval`` only escapes ``jit``, and a first
+    call under ``vmap`` failed (a batched tracer reached NumPy).
+    """
+    if _table.cache_info().currsize:
+        return
+    failure = []
+
+    def compute():
+        try:
+            _table()
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
+            failure.append(exc)
+
+    worker = threading.Thread(target=compute, name="riskdesign-rational-table")
+    worker.start()
+    worker.join()
+    if failure:
+        raise failure[0]
+
+
 def _interpolate_alphas(s2):
     """Cubic Lagrange interpolation of the table at s2 (jit-able)."""
     grid, alphas = _table()
@@ -339,8 +364,7 @@ def f_rational_raw(s1, s2):
     The first call computes the table (321 projections, ~1 s); it runs
     eagerly even when first called under ``jit``.
     """
-    with jax.ensure_compile_time_eval():
-        _table()
+    _table_outside_traces()
     valid = rational_valid(s1, s2)
     s2c = jnp.clip(s2, S2_MIN, S2_MAX)
     pole = max_stable_s1(s2c)
