@@ -95,13 +95,33 @@ def test_zero_eigenvalue_threshold_is_1e12_of_the_mean_eigenvalue(ratio, disconn
         assert not np.any(np.isposinf(out)) and np.isfinite(out[1]) and out[1] > 1e10
 
 
-@pytest.mark.xfail(strict=True, reason="library bug (issue 16 report): D phi(L) D^T cancels, NaN for weak links")
 def test_sigma_of_a_weakly_connected_graph_is_never_nan():
     # connected path, weights 1 and 1e-10/1.5: sigma_1 (the strong link) is O(1), but
-    # d_i + d_{i+1} - 2 offdiag of phi(L) (entries ~ v_2 ~ 1e19) rounds to a negative number
+    # d_i + d_{i+1} - 2 offdiag of phi(L) (entries ~ v_2 ~ 1e19) rounded to a negative number (NaN)
+    # before sigma was summed from the modes' differences (laplacian_gap_function)
     eps = 1e-10 / 1.5
     w = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, eps], [0.0, eps, 0.0]])
-    assert np.all(np.isfinite(np.asarray(rd.sigma(w, g=1.0, tau=0.1, beta=1.0))))
+    out = np.asarray(rd.sigma(w, g=1.0, tau=0.1, beta=1.0))
+    assert np.all(np.isfinite(out))
+    # independent reference: the same modal sum written out with mpmath at 50 digits (eigenpairs
+    # of the 3x3 Laplacian, mode variances of the project's tested kernel at each eigenvalue)
+    import mpmath
+
+    mpmath.mp.dps = 50
+    lap = mpmath.matrix([[1, -1, 0], [-1, 1 + mpmath.mpf(eps), -mpmath.mpf(eps)], [0, -mpmath.mpf(eps), mpmath.mpf(eps)]])
+    lam, q = mpmath.eigsy(lap)
+    ref = []
+    for i in range(2):
+        total = mpmath.mpf(0)
+        for j in range(3):
+            if abs(lam[j]) < 1e-30:
+                continue
+            phi = mpmath.mpf(float(rd.mode_variance(float(lam[j]), 1.0, 0.1)))
+            total += (q[i + 1, j] - q[i, j]) ** 2 * phi
+        ref.append(float(mpmath.sqrt(total)))
+    # float64 eigh knows lambda_2 ~ 1e-10 only to eps ||L|| / lambda_2 ~ 1e-5 (relative): the
+    # attainable accuracy; measured 4e-7 and 8e-7
+    assert np.allclose(out, ref, rtol=1e-5)
 
 
 @pytest.mark.parametrize("which", ["g", "tau", "beta"])

@@ -18,9 +18,11 @@ gaps).  The modes are independent because the noise is white and
 :math:`Q` is orthogonal, so the off-diagonal entries follow from the same
 modal decomposition.  :math:`\sigma_i = \sqrt{(\Sigma_y)_{ii}}`.
 
-:math:`\varphi(L)` is computed by :func:`riskdesign.model.spectral.laplacian_function`
-whose Daleckii–Krein derivative is exact at repeated eigenvalues (the
-complete graph), so gradients with respect to the weights, :math:`\beta`,
+:math:`D\varphi(L)D^T` is computed by :func:`riskdesign.model.spectral.laplacian_gap_function`
+from the modes' differences :math:`Dq_j` (every term of a variance is
+:math:`\ge 0`: no cancellation for weakly connected graphs, whose
+:math:`\varphi(\lambda_2)` is huge), with a Daleckii–Krein derivative that is
+exact at repeated eigenvalues (the complete graph), so gradients with respect to the weights, :math:`\beta`,
 :math:`\tau` and :math:`g` are right everywhere inside S.
 
 If any mode leaves S, every entry of :math:`\Sigma_y` and every
@@ -44,7 +46,7 @@ from ..errors import InvalidArgumentError
 from .graph import unchecked_laplacian, as_weights
 from ..kernel.core import DEFAULT_METHOD, METHODS, mode_variance
 from .parameters import Platoon, check_model_inputs, check_platoon_parameters
-from .spectral import laplacian_function
+from .spectral import laplacian_gap_function
 from ..kernel.stability import max_stable_s1, stability_margin
 
 __all__ = ["gap_covariance", "sigma", "sigma_unchecked", "effective_resistance", "mode_report", "ModeReport"]
@@ -61,16 +63,16 @@ def _finite_mode_variance(lam, beta, tau, zero_tol, *, method):
     return jnp.where(jnp.isfinite(v) & (lam > zero_tol), v, 0.0)
 
 
-def _modal_matrix(w, beta, tau, method):
-    """phi(L) on the non-zero modes and the flag 'connected and every mode inside S'."""
+def _gap_modal(w, beta, tau, method, *, diagonal):
+    """D phi(L) D^T (or its diagonal) on the non-zero modes and the flag 'connected and every mode inside S'."""
     lap = unchecked_laplacian(w)
     n = lap.shape[0]
     zero_tol = jax.lax.stop_gradient(_ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
     phi = functools.partial(_finite_mode_variance, method=method)
-    f_mat, lam = laplacian_function(phi, lap, beta, tau, zero_tol)
+    gap_mat, lam = laplacian_gap_function(phi, lap, beta, tau, zero_tol, diagonal=diagonal)
     lam_rest = jax.lax.stop_gradient(lam[1:])
     v = mode_variance(lam_rest, beta, tau, method=method)
-    return f_mat, jnp.all(jnp.isfinite(v)) & jnp.all(lam_rest > zero_tol)
+    return gap_mat, jnp.all(jnp.isfinite(v)) & jnp.all(lam_rest > zero_tol)
 
 
 def _unknown(w, g, tau, beta):
@@ -80,17 +82,16 @@ def _unknown(w, g, tau, beta):
 
 @functools.partial(jax.jit, static_argnames="method")
 def _gap_covariance_core(w, g, tau, beta, method):
-    f_mat, stable = _modal_matrix(w, beta, tau, method)
-    rows = f_mat[1:, :] - f_mat[:-1, :]
-    cov = g**2 * (rows[:, 1:] - rows[:, :-1])
+    gap_mat, stable = _gap_modal(w, beta, tau, method, diagonal=False)
+    cov = g**2 * gap_mat
     return jnp.where(_unknown(w, g, tau, beta), jnp.nan, jnp.where(stable, cov, jnp.inf))
 
 
 @functools.partial(jax.jit, static_argnames="method")
 def _sigma_core(w, g, tau, beta, method):
-    f_mat, stable = _modal_matrix(w, beta, tau, method)
-    d = jnp.diagonal(f_mat)
-    var = g**2 * (d[1:] + d[:-1] - 2.0 * jnp.diagonal(f_mat, offset=1))
+    # summed from the modes' differences (laplacian_gap_function): no cancellation for weak links
+    gap_var, stable = _gap_modal(w, beta, tau, method, diagonal=True)
+    var = g**2 * gap_var
     # the sqrt sees a positive dummy when unstable, so its gradient stays finite
     sig = jnp.where(stable, jnp.sqrt(jnp.where(stable, var, 1.0)), jnp.inf)
     return jnp.where(_unknown(w, g, tau, beta), jnp.nan, sig)

@@ -42,7 +42,7 @@ import jax.numpy as jnp
 
 from .._config import ensure_float64
 
-__all__ = ["matrix_function", "matrix_function_eig", "laplacian_function", "divided_differences"]
+__all__ = ["matrix_function", "matrix_function_eig", "laplacian_function", "laplacian_gap_function", "divided_differences"]
 
 # relative eigenvalue gap below which two eigenvalues count as equal
 _RTOL = 1e-6
@@ -218,3 +218,79 @@ def laplacian_function(phi, lap, *params):
     shifted = lap - s / n
     f_mat, mu = matrix_function_eig(_without_zero_mode(phi), shifted, s, *params)
     return f_mat, mu.at[0].set(0.0)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def _gap_matfun(phi, diagonal, a, params):
+    mu, q = jnp.linalg.eigh(a)
+    dq = q[1:] - q[:-1]  # D Q: the modes' differences between neighbours
+    values = phi(mu, *params)
+    if diagonal:
+        return (dq * dq) @ values, mu
+    return (dq * values) @ dq.T, mu
+
+
+@_gap_matfun.defjvp
+def _gap_matfun_jvp(phi, diagonal, primals, tangents):
+    a, params = primals
+    da, dparams = tangents
+    mu, q = jnp.linalg.eigh(a)
+    values, dvalues_params = jax.jvp(lambda *p: phi(mu, *p), params, dparams)
+    slopes = jax.jvp(lambda m: phi(m, *params), (mu,), (jnp.ones_like(mu),))[1]
+    e = q.T @ (0.5 * (da + da.T)) @ q
+    inner = divided_differences(mu, values, slopes) * e + jnp.diag(jnp.broadcast_to(dvalues_params, mu.shape))
+    dq = q[1:] - q[:-1]
+    if diagonal:
+        return ((dq * dq) @ values, mu), (jnp.sum((dq @ inner) * dq, axis=1), jnp.diag(e))
+    return ((dq * values) @ dq.T, mu), (dq @ inner @ dq.T, jnp.diag(e))
+
+
+def laplacian_gap_function(phi, lap, *params, diagonal: bool = False):
+    r""":math:`D\,\varphi(L)\,D^T` (or its diagonal) on the non-zero modes, and the spectrum.
+
+    ``D`` is the (n−1) × n difference operator of neighbouring vehicles,
+    :math:`(Dx)_i = x_{i+1} - x_i`: with :math:`\varphi` a mode variance this
+    is the gap covariance of Theorem 2 (``cor: main1``) up to :math:`g^2`.
+
+    Parameters
+    ----------
+    phi, lap, *params
+        As in :func:`laplacian_function`.
+    diagonal : bool, keyword-only
+        Only the diagonal (the gap variances), in O(n²) after ``eigh``.
+
+    Returns
+    -------
+    G : jax.Array (n-1, n-1), or (n-1,) with ``diagonal=True``
+        :math:`\sum_{j \ge 2} \varphi(\lambda_j)\,(D q_j)(D q_j)^T`.
+    lam : jax.Array (n,)
+        As in :func:`laplacian_function`.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp
+    >>> from riskdesign.model.spectral import laplacian_gap_function
+    >>> lap = jnp.array([[1.0, -1.0], [-1.0, 1.0]])
+    >>> G, lam = laplacian_gap_function(lambda x: 1 / x, lap, diagonal=True)
+    >>> G.tolist(), lam.tolist()
+    ([1.0], [0.0, 2.0])
+
+    Notes
+    -----
+    Summed from the modes' differences :math:`D q_j`, never by differencing
+    the entries of :math:`\varphi(L)`: for a weakly connected graph
+    :math:`\varphi(\lambda_2)` is huge, the entries of :math:`\varphi(L)` carry
+    it, and :math:`F_{ii} + F_{i+1,i+1} - 2F_{i,i+1}` of a strong link cancels
+    to noise (it came out negative: NaN after the square root).  Here every
+    term of the diagonal is :math:`\ge 0`.  Derivatives follow Daleckii–Krein
+    as in :func:`matrix_function_eig`, projected the same way:
+    :math:`dG = (DQ)\,(\Phi \circ Q^T dL\, Q)\,(DQ)^T` (exact at repeated
+    eigenvalues).
+    """
+    ensure_float64()
+    lap = jnp.asarray(lap, dtype=jnp.float64)
+    n = lap.shape[0]
+    s = jax.lax.stop_gradient(jnp.maximum(jnp.trace(lap) / (n - 1), 1e-300))
+    params = (s,) + tuple(jnp.asarray(p, dtype=jnp.float64) for p in params)
+    out, mu = _gap_matfun(_without_zero_mode(phi), bool(diagonal), lap - s / n, params)
+    return out, mu.at[0].set(0.0)

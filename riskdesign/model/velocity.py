@@ -13,8 +13,9 @@ velocity variance :math:`\psi(\lambda) = \tau f_v(\lambda\tau, \beta\tau)/(2\pi)
 
 where :math:`D` is the difference matrix and the consensus mode is left out
 (the mean velocity does not move the gap rates).  :math:`\psi(L)` is a
-spectral function of L (:func:`riskdesign.model.spectral.laplacian_function`)
-with exact Daleckii–Krein derivatives, so gradients are right at repeated
+spectral function of L (:math:`D\psi(L)D^T` by
+:func:`riskdesign.model.spectral.laplacian_gap_function`, from the modes'
+differences) with exact Daleckii–Krein derivatives, so gradients are right at repeated
 eigenvalues.
 
 **Gap and gap rate are uncorrelated at the same instant.**  In the modal
@@ -49,7 +50,7 @@ from ..kernel.velocity import DEFAULT_METHOD, METHODS, velocity_mode_variance
 from .covariance import gap_covariance
 from .graph import unchecked_laplacian
 from .parameters import Platoon, check_model_inputs
-from .spectral import laplacian_function
+from .spectral import laplacian_gap_function
 
 __all__ = ["velocity_sigma_unchecked", "velocity_gap_covariance", "velocity_sigma", "joint_gap_covariance"]
 
@@ -63,16 +64,16 @@ def _finite_velocity_variance(lam, beta, tau, zero_tol, *, method):
     return jnp.where(jnp.isfinite(v) & (lam > zero_tol), v, 0.0)
 
 
-def _velocity_modal_matrix(w, beta, tau, method):
-    """psi(L) on the non-zero modes and the flag 'connected and every mode inside S'."""
+def _velocity_gap_modal(w, beta, tau, method, *, diagonal):
+    """D psi(L) D^T (or its diagonal) on the non-zero modes and the flag 'connected and every mode inside S'."""
     lap = unchecked_laplacian(w)
     n = lap.shape[0]
     zero_tol = jax.lax.stop_gradient(_ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
     phi = functools.partial(_finite_velocity_variance, method=method)
-    psi_mat, lam = laplacian_function(phi, lap, beta, tau, zero_tol)
+    gap_mat, lam = laplacian_gap_function(phi, lap, beta, tau, zero_tol, diagonal=diagonal)
     lam_rest = jax.lax.stop_gradient(lam[1:])
     v = velocity_mode_variance(lam_rest, beta, tau, method=method)
-    return psi_mat, jnp.all(jnp.isfinite(v)) & jnp.all(lam_rest > zero_tol)
+    return gap_mat, jnp.all(jnp.isfinite(v)) & jnp.all(lam_rest > zero_tol)
 
 
 def _nan_input(w, g, tau, beta):
@@ -81,17 +82,15 @@ def _nan_input(w, g, tau, beta):
 
 @functools.partial(jax.jit, static_argnames="method")
 def _velocity_covariance_core(w, g, tau, beta, method):
-    psi_mat, stable = _velocity_modal_matrix(w, beta, tau, method)
-    rows = psi_mat[1:, :] - psi_mat[:-1, :]
-    cov = g**2 * (rows[:, 1:] - rows[:, :-1])
+    gap_mat, stable = _velocity_gap_modal(w, beta, tau, method, diagonal=False)
+    cov = g**2 * gap_mat
     return jnp.where(_nan_input(w, g, tau, beta), jnp.nan, jnp.where(stable, cov, jnp.inf))
 
 
 @functools.partial(jax.jit, static_argnames="method")
 def _velocity_sigma_core(w, g, tau, beta, method):
-    psi_mat, stable = _velocity_modal_matrix(w, beta, tau, method)
-    diag = jnp.diagonal(psi_mat)
-    var = g**2 * (diag[1:] + diag[:-1] - 2.0 * jnp.diagonal(psi_mat, offset=1))
+    gap_var, stable = _velocity_gap_modal(w, beta, tau, method, diagonal=True)
+    var = g**2 * gap_var
     # the sqrt sees a positive dummy when unstable, so its gradient stays finite
     value = jnp.where(stable, jnp.sqrt(jnp.where(stable, var, 1.0)), jnp.inf)
     return jnp.where(_nan_input(w, g, tau, beta), jnp.nan, value)
