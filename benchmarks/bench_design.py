@@ -13,6 +13,7 @@ Usage::
 
     python benchmarks/bench_design.py            # the n = 20 table, n = 100 and n = 300 runs, cold start
     python benchmarks/bench_design.py --quick    # the n = 20 table only
+    python benchmarks/bench_design.py --cold     # the cold start only (import + one optimize at n = 10)
 """
 
 from __future__ import annotations
@@ -171,25 +172,34 @@ _COLD = """
 import time
 start = time.perf_counter()
 import numpy as np, riskdesign as rd
-w0 = np.asarray(rd.topologies.random_connected(10, p=0.3, seed=0))
-res = rd.optimize(w0, rd.Platoon(g=1.5, tau=0.1, d=0.5), beta0=2.2)
-print(time.perf_counter() - start, res.converged)
+imported = time.perf_counter()
+n = 10
+res = rd.optimize(0.5 * (np.ones((n, n)) - np.eye(n)), rd.Platoon(g=1.5, tau=0.1, d=0.5), beta0=2.0)
+done = time.perf_counter()
+print(imported - start, done - imported, res.converged)
 """
 
 
 def cold_start():
+    """A fresh process without a compilation cache: import riskdesign, then one optimize at n = 10 (all pairs)."""
     env = {**os.environ, "JAX_ENABLE_COMPILATION_CACHE": "false", "RISKDESIGN_JAX_CACHE": "0"}
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
     out = subprocess.run([sys.executable, "-c", _COLD], capture_output=True, text=True, env=env, check=True)
-    seconds, converged = out.stdout.split()
-    print(f"\ncold optimize at n = 10 in a fresh process (import, compilation and solve, no compilation cache): "
-          f"{float(seconds):.2f} s, converged = {converged}")
+    imported, solved, converged = out.stdout.split()
+    print(f"\ncold optimize at n = 10, all pairs, in a fresh process (no compilation cache): "
+          f"{float(imported) + float(solved):.2f} s = import {float(imported):.2f} s + optimize "
+          f"{float(solved):.2f} s (compilation and solve), converged = {converged}")
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="only the n = 20 table")
+    parser.add_argument("--cold", action="store_true", help="only the cold start (run it twice or more: it varies)")
     args = parser.parse_args(argv)
     print(f"riskdesign {rd.__version__}, jax {jax.__version__}, load average {os.getloadavg()[0]:.2f}")
+    if args.cold:
+        cold_start()
+        return
     table_n20()
     if not args.quick:
         cold_start()

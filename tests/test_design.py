@@ -463,3 +463,4 @@ def test_a_random_start_never_ends_outside_s(seed):
     res = rd.optimize(w, P, beta0=2.0, allowed=rd.topologies.communication_range(n, 2))
     assert np.all(np.isfinite(res.sigma)) and res.min_margin >= 1e-3
     assert res.sigma.max() <= res.uniform_objective * (1 + 1e-12)
+

@@ -37,6 +37,7 @@ import time
 import warnings
 from typing import Callable
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -48,6 +49,7 @@ from ..model.graph import as_weights, unchecked_laplacian
 from ..model.parameters import Platoon, resolve_platoon
 from ..risk.specs import Collision, Detachment
 from . import feasibility
+from ..model.sensitivity import mode_values
 from .objective import Layout, build_nlp, objective_value, risk_cuts, risk_loads, unpack
 from .problem import DesignConstraints, DesignOptions, Objective, as_objective
 from .result import DesignResult
@@ -275,8 +277,13 @@ class _Run:
     multipliers: np.ndarray | None
 
 
-def _build(prob: _Problem, w_start: np.ndarray, beta_start: float, scale: bool):
-    """The NLP, scaled start, bounds, data and solver options of one solve."""
+def _build(prob: _Problem, w_start: np.ndarray, beta_start: float, scale: bool, *, scaled: bool = True):
+    """The NLP, scaled start, bounds, data and solver options of one solve.
+
+    ``scaled=False`` leaves the objective and load scales at 1: the same
+    shapes (and compiled programs), without evaluating σ — enough for
+    :func:`~riskdesign.design.solver.prepare`.
+    """
     hessian = _hessian_kind(prob, scale)
     lay = prob.layout(scale=scale, exact=hessian == "exact")
     k_start = w_start[prob.rows, prob.cols]
@@ -287,14 +294,21 @@ def _build(prob: _Problem, w_start: np.ndarray, beta_start: float, scale: bool):
         k_start = np.maximum(k_start, prob.constraints.k_min + 1e-3 * k_scale)
     p = _params(prob, k_start, beta_start, lay, k_scale)
     z0, lower, upper = _variables(prob, lay, k_start, k_scale, beta_start)
-    p = _scale_objective(prob, lay, p, z0)
+    if scaled:
+        p = _scale_objective(prob, lay, p, z0)
     opts = SolverOptions(tol=prob.options.tol, max_iter=prob.options.max_iter, hessian=hessian,
                          memory=prob.options.memory)
     return build_nlp(lay), z0, lower, upper, p, lay, opts
 
 
+def _host_unpack(z, lay: Layout, p):
+    """:func:`~riskdesign.design.objective.unpack` in NumPy (host-side: no device ops to compile)."""
+    host = {name: np.asarray(p[name]) for name in ("k0", "k_scale", "beta_scale", "beta_fixed")}
+    return unpack(np.asarray(z), lay, host)
+
+
 def _design_of(prob: _Problem, z, lay: Layout, p):
-    k, beta, _ = unpack(z, lay, p)
+    k, beta, _ = _host_unpack(z, lay, p)
     w = np.zeros((prob.n, prob.n))
     w[prob.rows, prob.cols] = np.asarray(k)
     return w + w.T, float(beta)
@@ -310,7 +324,7 @@ def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale
     n_rows = (prob.n - 1) * len(lay.max_terms)
     return _Run(w=w, beta=beta, value=value, kkt=float(res.kkt), status=STATUS[int(res.status)],
                 iterations=iters, evaluations=int(res.evaluations), history=np.asarray(res.history)[: iters + 1],
-                multipliers=np.asarray(res.y[:n_rows]) if n_rows else None)
+                multipliers=np.asarray(res.y)[:n_rows] if n_rows else None)
 
 
 def _feasible(prob: _Problem, w: np.ndarray, beta: float, *, scale: bool):
@@ -398,7 +412,7 @@ def _variables(prob: _Problem, lay: Layout, k_start, k_scale, beta):
 
 def _scale_objective(prob: _Problem, lay: Layout, p: dict, z0) -> dict:
     """Set the objective scale and the epigraph load scales from the start (so both are O(1))."""
-    k, beta, _ = unpack(z0, lay, p)
+    k, beta, _ = _host_unpack(z0, lay, p)
     w = np.zeros((prob.n, prob.n))
     w[prob.rows, prob.cols] = np.asarray(k)
     w = w + w.T
@@ -421,17 +435,20 @@ def _scale_objective(prob: _Problem, lay: Layout, p: dict, z0) -> dict:
 def _uniform(prob: _Problem) -> _Run:
     r"""The best design with one common weight r on every allowed link (and β): the guard and a start.
 
-    A two-variable problem (one with β fixed) solved on the host with the
-    public :func:`riskdesign.sigma`: for each β the feasible r form an interval
-    :math:`[r_{lo}, r_{hi}(\beta)]` (Ξ ≤ Ξ_max below, budgets, k bounds and
-    the stability margin above), mapped onto the real line; Nelder–Mead
-    (or Brent with β fixed) minimises the true objective over it.
+    A two-variable problem (one with β fixed) solved on the host: for each β
+    the feasible r form an interval :math:`[r_{lo}, r_{hi}(\beta)]` (Ξ ≤ Ξ_max
+    below, budgets, k bounds and the stability margin above), mapped onto the
+    real line; Nelder–Mead (or Brent with β fixed) minimises the true
+    objective over it.  The design r A has the eigenvectors of the mask's
+    Laplacian A and the eigenvalues r λ(A), so one eigendecomposition serves
+    the whole search and each evaluation is one compiled call
+    (:func:`_uniform_objective`); the value returned is re-evaluated like the
+    solver's designs (:func:`_true_values`).
     """
-    import scipy.optimize as so
-
     unit = prob.mask.astype(np.float64)
     c = prob.constraints
-    lam_max = float(np.linalg.eigvalsh(unchecked_laplacian(unit))[-1])
+    lam_unit, q_unit = np.linalg.eigh(unchecked_laplacian(unit))
+    lam_max = float(lam_unit[-1])
     degree = unit.sum(axis=1)
     r_lo = max(_xi(unit) / c.xi_max if c.xi_max is not None else 0.0, c.k_min)
     caps = [c.k_max]
@@ -455,17 +472,18 @@ def _uniform(prob: _Problem) -> _Run:
             return None, beta
         return r_lo + (hi - r_lo) / (1.0 + math.exp(-x[0])), beta
 
-    def objective(x):
-        r, beta = design(x)
-        if r is None or r <= 0:
-            return math.inf
-        return _true_values(prob, r * unit, beta)[2]
-
     r0, beta0 = design(np.zeros(2))
     if r0 is None:
         raise InvalidArgumentError("constraints: expected constraints that a uniform design on the allowed links "
                                    "can meet with the stability margin, got none (relax xi_max, the budgets, k_max "
                                    "or m_min)")
+    spec, data = _uniform_setup(prob, lam_unit, q_unit, r_lo, min(caps))
+
+    def objective(x):
+        return float(_uniform_objective(jnp.asarray(x, dtype=jnp.float64), data, spec))
+
+    import scipy.optimize as so
+
     if prob.free_beta:
         res = so.minimize(objective, np.zeros(2), method="Nelder-Mead",
                           options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 2000, "initial_simplex":
@@ -475,10 +493,58 @@ def _uniform(prob: _Problem) -> _Run:
         res = so.minimize_scalar(lambda u: objective(np.array([u, 0.0])), bounds=(-30.0, 30.0), method="bounded",
                                  options={"xatol": 1e-10, "maxiter": 500})
         x = np.array([res.x, 0.0])
+    nit, nfev = int(res.nit), int(res.nfev)
     r, beta = design(x)
-    value = objective(x)
-    return _Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=int(res.nit),
-                evaluations=int(res.nfev), history=np.zeros((0, 4)), multipliers=None)
+    # the reported value through the same evaluation as the solver's designs (the guard compares the two)
+    value = _true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
+    return _Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
+                evaluations=nfev, history=np.zeros((0, 4)), multipliers=None)
+
+
+def _uniform_setup(prob: _Problem, lam_unit, q_unit, r_lo: float, cap: float):
+    """Static key and data of :func:`_uniform_objective` (the mask's modes, bounds, risk constants)."""
+    spec = (prob.objective.terms, prob.pair_index, prob.options.method, prob.tau > 0,
+            "rate" in prob.objective.quantities, prob.free_beta)
+    par = dict(prob.risk, temperature=prob.objective.temperature, mu=prob.objective.mu, rho=prob.objective.rho)
+    data = {"lam": lam_unit[1:], "u2": np.diff(q_unit[:, 1:], axis=0) ** 2, "lam_max": float(lam_unit[-1]),
+            "r_lo": r_lo, "cap": cap, "beta0": prob.beta0, "beta_lo": prob.beta_lo, "beta_hi": prob.beta_hi,
+            "m_min": prob.constraints.m_min, "tau": prob.tau, "g": float(prob.platoon.g),
+            "links": float(prob.rows.size), "n": float(prob.n),
+            "link_cost": float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0, "par": par}
+    data = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=jnp.float64), data)
+    return spec, data
+
+
+@functools.partial(jax.jit, static_argnames="spec")
+def _uniform_objective(x, data, spec):
+    """The true objective of the uniform design of the search point x (``design`` in :func:`_uniform`); +inf if none.
+
+    Theorem 2 on the mask's modes, without the region test: the search
+    interval keeps every mode inside S with the margin.
+    """
+    terms, pair_index, method, delayed, velocity, free_beta = spec
+    beta = jnp.clip(data["beta0"] * jnp.exp(x[1]), data["beta_lo"], data["beta_hi"]) if free_beta else data["beta0"]
+    hi = data["cap"]
+    if delayed:
+        hi = jnp.minimum(hi, (max_stable_s1(beta * data["tau"]) - data["m_min"] * (1 + 1e-6))
+                         / (data["lam_max"] * data["tau"]))
+    r = data["r_lo"] + (hi - data["r_lo"]) / (1.0 + jnp.exp(-x[0]))
+    valid = (hi > data["r_lo"]) & (r > 0)
+    r_safe = jnp.where(valid, r, 1.0)
+    lam = r_safe * data["lam"]
+
+    def sig(kind):
+        phi = mode_values(lam, beta, data["tau"], method=method, delayed=delayed, kind=kind)
+        return jnp.abs(data["g"]) * jnp.sqrt(jnp.maximum(data["u2"] @ phi, 1e-300))
+
+    sigma = sig("position")
+    sigma_v = sig("velocity") if velocity else None
+    xi = data["n"] * jnp.sum(1.0 / lam)
+    value = objective_value(sigma, xi, r_safe * data["links"], terms, data["par"], pair_index, sigma_v=sigma_v)
+    value = value + r_safe * data["link_cost"]
+    if velocity:
+        valid = valid & jnp.all(sigma <= data["par"]["rate_cap"])
+    return jnp.where(valid & jnp.all(jnp.isfinite(sigma)) & jnp.isfinite(value), value, jnp.inf)
 
 
 def _certify_interval(prob: _Problem, w: np.ndarray, beta: float):
@@ -668,7 +734,7 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
         run = _solve_from(prob, w_given, beta_given, scale=True)
         return (run, "given"), [run], None
     # compile the solver in the background while the uniform design is found on the host
-    nlp, z0, lower, upper, p, _, solver_options = _build(prob, w_given, beta_given, False)
+    nlp, z0, lower, upper, p, _, solver_options = _build(prob, w_given, beta_given, False, scaled=False)
     prepare(nlp, z0, lower, upper, p, solver_options)
     uniform = _uniform(prob) if opts.uniform_guard else None
     starts = [("given", w_given, beta_given)]

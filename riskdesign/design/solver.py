@@ -45,10 +45,11 @@ distance of F to the optimal value.  ``converged`` means :math:`E_0 \le`
 
 The problem enters as two pure functions of ``(z, params)``: ``values``
 (objective, constraints, admissibility and a cache of intermediate results)
-and ``derivatives`` (gradient and Jacobian from that cache).  The whole solve
-is one compiled ``lax.while_loop`` in which each pass evaluates *one* trial
-point — so the model appears once in the compiled program — and computes
-derivatives (under ``lax.cond``) only for accepted points.
+and ``derivatives`` (gradient and Jacobian from that cache).  The solve is a
+short Python loop over four compiled pieces (``init``, ``trial``, ``accept``,
+``direction``; compiled side by side in two threads, see :func:`prepare`): each
+pass evaluates *one* trial point — so the model appears once in the compiled
+programs — and derivatives are computed only at accepted points.
 
 :func:`phase_one` finds a strictly feasible start when the given one is not
 (it minimises v subject to :math:`c(z) \le v` with the same solver).
@@ -61,6 +62,7 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 __all__ = ["NLP", "SolverOptions", "SolverResult", "solve", "prepare", "phase_one", "STATUS"]
 
@@ -486,6 +488,28 @@ def _signature(tree) -> tuple:
                            for x in leaves))
 
 
+#: XLA's backend optimisation level for programs whose run time does not depend on it
+_QUICK = {"xla_backend_optimization_level": 0}
+#: up to this many variables the Newton system (``direction``) is also compiled with ``_QUICK``
+_QUICK_DIRECTION_VARIABLES = 500
+
+
+def _quick_compile(n_vars: int) -> dict:
+    """Compiler options per program: LLVM's optimisations off where they only cost compile time.
+
+    Measured on the 2-core machine (n = 10 and 20, all pairs and range 2): with
+    ``xla_backend_optimization_level=0`` ``init``, ``trial`` and (for small
+    Newton systems) ``direction`` compile in about half the time and run as
+    fast (their work is LAPACK calls, small dots and one elementwise kernel);
+    ``accept`` (the Jacobians and the exact Hessian) runs up to 3x slower
+    unoptimised, so it keeps XLA's default.
+    """
+    quick = {"init": _QUICK, "trial": _QUICK}
+    if n_vars <= _QUICK_DIRECTION_VARIABLES:
+        quick["direction"] = _QUICK
+    return quick
+
+
 def _key(nlp: NLP, options: SolverOptions, z0, lower, upper, params):
     return (nlp, options, _signature((z0, lower, upper, params)))
 
@@ -504,8 +528,10 @@ def prepare(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverO
     good, z, f, c, cache = jax.eval_shape(progs.trial, st, bounds, params)
     jobs = {"init": (z0, lower, upper, params), "trial": (st, bounds, params),
             "accept": (st, z, f, c, cache, bounds, params), "direction": (st, bounds)}
+    quick = _quick_compile(int(z0.shape[0]))
     # the biggest program first, so that the two threads finish together
-    _PENDING[key] = {name: _pool().submit(lambda n=name: getattr(progs, n).lower(*jobs[n]).compile())
+    _PENDING[key] = {name: _pool().submit(lambda n=name: getattr(progs, n).lower(*jobs[n]).compile(
+                         compiler_options=quick.get(n)))
                      for name in ("accept", "trial", "direction", "init")}
 
 
@@ -570,18 +596,23 @@ def solve(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverOpt
         if bool(st.fresh):
             st = st._replace(status=jnp.asarray(5, jnp.int32))   # the start is not strictly feasible
             break
-        st = st._replace(alpha=0.5 * st.alpha, trials=st.trials + 1, evaluations=st.evaluations + 1)
-        if int(st.trials) >= _BACKTRACKS:
+        # on the host (numpy scalars of the same dtypes): eager device ops would each compile a program
+        trials = np.int32(int(st.trials) + 1)
+        st = st._replace(alpha=np.float64(0.5) * np.asarray(st.alpha), trials=trials,
+                         evaluations=np.int32(int(st.evaluations) + 1))
+        if int(trials) >= _BACKTRACKS:
             if int(st.failures) >= 2:
                 st = st._replace(status=jnp.asarray(3, jnp.int32))
                 break
             # a failed search restarts the quasi-Newton model (a poor model is the usual cause) and retries
             st = progs.direction(st._replace(hess=_hessian_init(options, int(st.point.z.shape[0])),
-                                             failures=st.failures + 1), bounds)
+                                             failures=np.int32(int(st.failures) + 1)), bounds)
     pt = st.point
-    return SolverResult(z=pt.z, y=st.y, zl=st.zl, zu=st.zu, f=pt.f, c=pt.c, kkt=st.errors[0],
-                        stationarity=st.errors[1], complementarity=st.errors[2], mu=st.mu,
-                        iterations=st.iteration - 1, evaluations=st.evaluations, status=st.status, history=st.history)
+    errors = np.asarray(st.errors)   # host-side: indexing device arrays would compile programs
+    return SolverResult(z=pt.z, y=st.y, zl=st.zl, zu=st.zu, f=pt.f, c=pt.c, kkt=errors[0],
+                        stationarity=errors[1], complementarity=errors[2], mu=st.mu,
+                        iterations=np.int32(int(st.iteration) - 1), evaluations=st.evaluations, status=st.status,
+                        history=st.history)
 
 
 @functools.lru_cache(maxsize=32)
@@ -606,10 +637,12 @@ def phase_one(nlp: NLP, z0, lower, upper, params, *, margin: float = 1e-3, max_i
 
     Returns ``(z, max c(z))``; the point is strictly feasible iff the second value is < 0.
     """
-    c0 = nlp.values(jnp.asarray(z0, dtype=jnp.float64), params)[1]
-    v0 = jnp.max(c0) + 1.0
-    zv0 = jnp.concatenate([jnp.asarray(z0, dtype=jnp.float64), v0[None]])
+    # jitted: op-by-op evaluation of the model would compile every primitive on its own (tens of seconds)
+    c0 = np.asarray(jax.jit(nlp.values)(jnp.asarray(z0, dtype=jnp.float64), params)[1])
+    v0 = np.max(c0) + 1.0
+    zv0 = np.concatenate([np.asarray(z0, dtype=np.float64), [v0]])
     opts = SolverOptions(tol=1e-6, max_iter=max_iter, hessian=hessian, target=-margin)
-    res = solve(_phase_one_nlp(nlp), zv0, jnp.concatenate([lower, jnp.full(1, -jnp.inf)]),
-                jnp.concatenate([upper, jnp.full(1, jnp.inf)]), params, opts)
-    return res.z[:-1], float(jnp.max(res.c + res.z[-1]))
+    res = solve(_phase_one_nlp(nlp), zv0, np.concatenate([np.asarray(lower), [-np.inf]]),
+                np.concatenate([np.asarray(upper), [np.inf]]), params, opts)
+    zv = np.asarray(res.z)
+    return zv[:-1], float(np.max(np.asarray(res.c) + zv[-1]))

@@ -138,9 +138,36 @@ def mode_functions(lam, beta, tau, *, method: str = DEFAULT_METHOD, delayed: boo
     raw, power = _kernel(kind, method)
     scale = tau**power / (2.0 * jnp.pi)
     s1, s2 = lam * tau, jnp.broadcast_to(beta * tau, lam.shape)
-    value, d1 = jax.jvp(raw, (s1, s2), (jnp.ones_like(s1), jnp.zeros_like(s2)))
-    _, d2 = jax.jvp(raw, (s1, s2), (jnp.zeros_like(s1), jnp.ones_like(s2)))
+    if method == "lyapunov":
+        value, d1, d2 = _complex_step(raw, s1, s2)
+    else:
+        value, d1 = jax.jvp(raw, (s1, s2), (jnp.ones_like(s1), jnp.zeros_like(s2)))
+        _, d2 = jax.jvp(raw, (s1, s2), (jnp.zeros_like(s1), jnp.ones_like(s2)))
     return scale * value, scale * tau * d1, scale * tau * d2
+
+
+#: imaginary step of the complex-step derivatives: its O(h²) error is far below double rounding
+_COMPLEX_STEP = 1e-20
+
+
+def _complex_step(raw, s1, s2):
+    r"""raw(s1, s2) and its two partial derivatives by the complex step, in *one* evaluation of ``raw``.
+
+    The Lyapunov kernels (:mod:`riskdesign.kernel._lyapunov`,
+    :func:`riskdesign.kernel.velocity.f_v_lyapunov_raw`) are sums, products
+    and quotients of their arguments: analytic, so
+    :math:`\partial_x f = \mathrm{Im}\,f(x + ih)/h + O(h^2)` with no
+    subtractive cancellation (Squire & Trapp, SIAM Rev. 40, 1998) — the same
+    numbers as forward-mode differentiation, to rounding.  Evaluating
+    ``raw`` once on the complex points (s1 + ih, s2) and (s1, s2 + ih) keeps
+    the compiled program a quarter of the size of two ``jax.jvp`` passes
+    through the kernel's unrolled 28-term Taylor series (seconds less
+    compilation for every design problem).
+    """
+    h = _COMPLEX_STEP
+    s1, s2 = jnp.broadcast_arrays(s1, s2)
+    out = raw(jnp.stack([s1 + 1j * h, s1.astype(jnp.complex128)]), jnp.stack([s2.astype(jnp.complex128), s2 + 1j * h]))
+    return out[0].real, out[0].imag / h, out[1].imag / h
 
 
 def mode_values(lam, beta, tau, *, method: str = DEFAULT_METHOD, delayed: bool = True, kind: str = "position"):
@@ -160,6 +187,8 @@ def gap_sigma(md: Modes, g, beta, tau, *, method: str = DEFAULT_METHOD, delayed:
 def _map_chunks(fn, x, size: int):
     """``fn`` on row chunks of ``x`` (lax.map over full chunks, then the remainder)."""
     n = x.shape[0]
+    if size >= n:
+        return fn(x)   # one chunk: no loop in the compiled program
     full = (n // size) * size
     parts = []
     if full:
@@ -301,6 +330,8 @@ def sigma_jacobian(weights, *, g, tau, beta, method: str = DEFAULT_METHOD):
 # --------------------------------------------------------------------------- second order
 # relative step of the central differences that give the kernel's second derivatives
 _CURVATURE_STEP = 1e-4
+# up to this many entries of V_ek V_ej (m (n-1)^2) the Hessian's link block is one einsum, beyond it a scan over k
+_EINSUM_FLOATS = 2_000_000
 
 
 def mode_functions2(lam, beta, tau, *, method: str = DEFAULT_METHOD, delayed: bool = True, kind: str = "position"):
@@ -423,13 +454,18 @@ abla\sigma_i^T/\sigma_i`, and by the second-order
             lam, gv / lse_temperature, gv / lse_temperature**2)
     coeff = coeff + jnp.eye(n_modes)[:, None, :] * gamma[None, :, :]
 
-    def accumulate(h, xs):
-        v_k, c_k = xs
-        x_k = v * v_k[:, None]                       # X_k[e, j] = V_ek V_ej
-        return h + (x_k @ c_k) @ x_k.T, None
-
     m = v.shape[0]
-    h_kk, _ = jax.lax.scan(accumulate, jnp.zeros((m, m)), (v.T, jnp.swapaxes(coeff, 0, 1)))
+    if m * n_modes * n_modes <= _EINSUM_FLOATS:
+        # small problems: two contractions, no loop in the compiled program (less to compile)
+        x = v[:, :, None] * v[:, None, :]                                # x[e, k, j] = V_ek V_ej
+        h_kk = jnp.einsum("ekl,fkl->ef", jnp.einsum("ekj,jkl->ekl", x, coeff), x)
+    else:
+        def accumulate(h, xs):
+            v_k, c_k = xs
+            x_k = v * v_k[:, None]                       # X_k[e, j] = V_ek V_ej
+            return h + (x_k @ c_k) @ x_k.T, None
+
+        h_kk, _ = jax.lax.scan(accumulate, jnp.zeros((m, m)), (v.T, jnp.swapaxes(coeff, 0, 1)))
     phi_beta = divided_differences(lam, phb, phlb)
     h_kb = g**2 * jnp.sum((v @ (a * phi_beta)) * v, axis=1)
     h_bb = g**2 * jnp.sum(jnp.diagonal(a) * phbb)

@@ -133,9 +133,12 @@ def matrix_function_eig(phi, a, *params):
 
     Notes
     -----
-    Derivatives (``jvp``, ``grad``, ``vmap``) follow the Daleckii–Krein
+    First derivatives (``jvp``, ``grad``, ``vmap``) follow the Daleckii–Krein
     formula, see :mod:`riskdesign.model.spectral`; they are exact at repeated
-    eigenvalues.  Eigenvalue tangents are :math:`\mathrm{diag}(Q^T E Q)`,
+    eigenvalues.  Second derivatives by nesting are not: the rule itself calls
+    ``eigh``, whose derivative divides by :math:`\mu_i - \mu_j` (NaN at
+    repeated eigenvalues; the design layer's Hessian uses its own second
+    divided differences, :mod:`riskdesign.model.sensitivity`).  Eigenvalue tangents are :math:`\mathrm{diag}(Q^T E Q)`,
     which is the derivative of the sorted eigenvalues wherever they are
     simple (and a valid choice of generalized derivative where they are not).
     """
