@@ -157,3 +157,95 @@ def test_collision_risk_exactly_zero_at_the_zero_threshold_and_never_zero_below_
                 below = np.nextafter(s_inf, 0.0) * np.array([1.0, 1 - 2e-16, 1 - 4e-16])
                 risk = np.asarray(rd.collision_risk(below, d=d, c=c, eps=eps))
                 assert np.all(risk > 1e12)
+
+
+# ----------------------------------------------------------------- Theorem 7: where the series stops
+
+
+def test_theorem7_series_stops_at_the_first_m_whose_tail_is_below_1e_17_of_the_sum():
+    # documented rule: alpha_1..alpha_M with M the first m such that n sum_{k>m} (k+1) x*^k < 1e-17 sum alpha;
+    # alpha_m is bracketed by [2(n-1)/pi, B(s_min)] (m+1) x*^m, so M is pinned without riskdesign's alphas
+    # (x* ~ 1.5e-7 here: consecutive tails differ by a factor ~1e7, far more than the bracket's width)
+    n, tau, g, d, eps = 3, 0.1, 1e-6, 1.0, 0.05
+    x = _ratio(g, tau, d, eps)
+    b_low, b_high = 2 * (n - 1) / math.pi, 1 / S1_MIN + (n - 2) / _vartheta(S2_MIN)
+
+    def tail(big_m):
+        return math.fsum((m + 1) * x**m for m in range(big_m + 1, big_m + 60))
+
+    def head(big_m):
+        return math.fsum((m + 1) * x**m for m in range(1, big_m + 1))
+
+    expected = next(m for m in range(1, 61) if n * tail(m) < 1e-17 * b_low * head(m))
+    assert n * tail(expected - 1) >= 1e-17 * b_high * head(expected - 1)  # the bracket cannot move M
+    b = tradeoff_bound(n=n, g=g, tau=tau, d=d, c=1.0, eps=eps)
+    assert len(b.alphas) == expected == 3
+
+
+def _tail_sum(x, big_m):
+    """sum_{m>M} (m+1) x^m by direct summation (x < 0.2 here: 80 terms are below 1e-50 of the first)."""
+    return math.fsum((m + 1) * x**m for m in range(big_m + 1, big_m + 80))
+
+
+def test_theorem7_series_uses_every_term_when_the_tail_stays_large():
+    # n sum_{m>M}(m+1)x*^m >= 1e-17 B(s_min) sum_{m<=M}(m+1)x*^m for M <= 6 at x* ~ 0.12: no early stop
+    n, tau, g, d, eps = 4, 0.1, 0.8, 1.0, 0.05
+    x = _ratio(g, tau, d, eps)
+    b_high = 1 / S1_MIN + (n - 2) / _vartheta(S2_MIN)
+    for m_max in (1, 3, 6):
+        assert n * _tail_sum(x, m_max) >= 1e-17 * b_high * math.fsum((m + 1) * x**m for m in range(1, m_max + 1))
+        b = tradeoff_bound(n=n, g=g, tau=tau, d=d, c=1.0, eps=eps, m_max=m_max)
+        assert len(b.alphas) == m_max
+        assert b.tail_low == pytest.approx(2 * (n - 1) / math.pi * _tail_sum(x, m_max), rel=1e-9)
+
+
+@pytest.mark.parametrize("n, beta", [(3, 1.0), (5, 2.5)])
+def test_theorem7_sharpened_tail_uses_the_sharpened_lower_constant(n, beta):
+    # with beta the lower bracket constant is (n-1)/vartheta(beta tau) (vartheta by root-finding), not 2(n-1)/pi:
+    # tail_low = (n-1)/vartheta(beta tau) sum_{m>M}(m+1)x^m at the sharpened ratio x
+    tau, g, d, eps = 0.1, 0.5, 1.0, 0.05
+    b = tradeoff_bound(n=n, g=g, tau=tau, d=d, c=1.0, eps=eps, beta=beta, m_max=3)
+    assert b.sharpened and len(b.alphas) == 3 and 0 < b.ratio < 0.2
+    b_low = (n - 1) / _vartheta(beta * tau)
+    assert b.tail_low == pytest.approx(b_low * _tail_sum(b.ratio, 3), rel=1e-9)
+    assert b.value == pytest.approx(math.sqrt(n * tau * b.e_c * (b_low + sum(b.alphas) + b.tail_low)), rel=1e-12)
+
+
+@pytest.mark.parametrize("eps", [0.5, 0.7, 0.999])
+@pytest.mark.parametrize("beta", [None, 2.0])
+def test_theorem7_no_bound_when_eps_is_at_least_one_half(eps, beta):
+    # documented: eps >= 1/2 gives kappa_eps <= 0, the risk is 0 for every sigma and the bound is the zero tuple
+    b = tradeoff_bound(n=4, g=0.5, tau=0.1, d=1.0, c=1.5, eps=eps, beta=beta, m_max=3)
+    assert (b.value, b.value_upper, b.e_c, b.alphas, b.ratio, b.lead, b.tail_low, b.tail_high) == \
+        (0.0, 0.0, 0.0, (), 0.0, 0.0, 0.0, 0.0)
+    assert b.sharpened == (beta is not None)
+
+
+def test_collision_risk_is_infinite_at_the_returned_infinite_threshold_and_non_negative_above_zero_one():
+    # documented: at the thresholds returned by collision_sigma_thresholds the risk is exactly 0 / +inf despite
+    # rounding of the margin 1 - sqrt2 kappa sigma/d; one or two ulps above sigma_0 the definition gives
+    # 1/m - c in [0, 1e-15): the computed risk must be >= 0 and that small, although the rounded 1/m - c is a
+    # negative residue (-2e-16) for about 1 % of the (d, c, eps) drawn here
+    rng = np.random.default_rng(16)
+    d, c, eps = rng.uniform(0.1, 5.0, 20000), rng.uniform(1.0001, 5.0, 20000), rng.uniform(0.001, 0.45, 20000)
+    s0, s_inf = (np.asarray(x) for x in rd.collision_sigma_thresholds(d, c, eps))
+    assert np.all(np.asarray(rd.collision_risk(s_inf, d=d, c=c, eps=eps)) == np.inf)
+    for ulps in (1, 2):
+        above = s0 * (1 + ulps * 2.2e-16)
+        risk = np.asarray(rd.collision_risk(above, d=d, c=c, eps=eps))
+        expected = np.maximum(0.0, d / (d + above * scipy.stats.norm.ppf(eps)) - c)  # the definition, scipy
+        assert np.all(risk >= 0.0)
+        np.testing.assert_allclose(risk, expected, rtol=0, atol=1e-13)
+
+
+def test_theorem7_bound_is_infinite_when_the_ratio_is_exactly_one():
+    # documented: value = inf when x* >= 1 (sum (m+1) x*^m diverges at x* = 1 already); g below was found by
+    # bisection on g (tau = 1, d = 1e6: x* is linear in g) so that the computed x* is exactly 1.0
+    g0 = 213564.07544713654
+    for g in (g0, *np.nextafter(g0, [0.0, np.inf])):
+        b = tradeoff_bound(n=3, g=float(g), tau=1.0, d=1e6, c=1.0, eps=0.05, m_max=1)
+        if b.ratio == 1.0:
+            break
+    else:  # pragma: no cover - only if the rounding of x* changes
+        pytest.skip("no g near g0 gives x* = 1.0 exactly")
+    assert (b.value, b.value_upper, b.tail_low, b.tail_high, b.alphas) == (math.inf, math.inf, math.inf, math.inf, ())
