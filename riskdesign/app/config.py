@@ -312,6 +312,10 @@ def _cross_checks(cfg, source_dir):
     weight = graph.get("weight")
     if weight is not None and not (len(weight) == 2 and weight[0] <= weight[1]):
         _fail("graph.weight", "[low, high] with low <= high", weight)
+    if graph.get("kind") == "p_cycle" and not 1 <= graph["cycle_p"] <= (n - 1) // 2:
+        _fail("graph.cycle_p", f"an integer in [1, (n - 1) // 2] = [1, {(n - 1) // 2}] for n = {n} (a p-cycle "
+              "links each vehicle to the p nearest on either side)", graph["cycle_p"])
+    _grid_checks(cfg)
     if not {"g", "tau"} <= set(cfg["platoon"]):
         return   # a kind with its own platoon section (the paper experiments read only n)
     platoon = platoon_of(cfg)
@@ -326,20 +330,64 @@ def _cross_checks(cfg, source_dir):
         _design_checks(cfg, platoon, collision, detachment)
 
 
+# sweep parameters: the values the run accepts (riskdesign.Platoon, sigma's beta, a connected graph)
+_SWEEP_VALUE_RULES = {"beta": ("values > 0", lambda v: v > 0), "d": ("values > 0", lambda v: v > 0),
+                      "scale": ("values > 0 (scale 0 removes every link)", lambda v: v > 0),
+                      "g": ("non-zero values", lambda v: v != 0)}
+
+
+def _grid_checks(cfg) -> None:
+    """Sweep and frontier values the run would refuse, refused here with the key path."""
+    sweep = cfg.get("sweep") if cfg["experiment"] == "sweep" else None
+    if sweep and sweep.get("parameter") in _SWEEP_VALUE_RULES:
+        what, ok = _SWEEP_VALUE_RULES[sweep["parameter"]]
+        if not all(ok(v) for v in sweep["values"]):
+            _fail("sweep.values", f"{what} for sweep.parameter {sweep['parameter']!r}", sweep["values"])
+    frontier = cfg.get("frontier") if cfg["experiment"] == "frontier" else None
+    if frontier and frontier.get("sweep") == "xi_max" and not all(v > 0 for v in frontier["values"]):
+        _fail("frontier.values", "values > 0 for frontier.sweep 'xi_max' (caps on the effective resistance)",
+              frontier["values"])
+
+
+def _risk_term_checks(cfg, objective, collision, detachment) -> None:
+    """The risk keys each objective term needs, with the ranges the optimizer accepts."""
+    needs = set(objective.quantities)
+    name = cfg["design"]["objective"]
+    specs = {"collision": (collision, "c", "eps_collision"), "detachment": (detachment, "a", "eps_detachment")}
+    for quantity, (spec, key, eps_key) in specs.items():
+        tail = quantity == "collision" and needs & {"avar", "evar"}  # AVaR/EVaR at the collision spec's eps
+        if quantity not in needs and not tail:
+            continue
+        label = quantity if quantity in needs else "/".join(sorted(tail))
+        if spec is None:
+            raise ConfigError(f"risk.{key}: required key is missing for design.objective {name!r}")
+        if not spec.eps < 0.5:
+            _fail(f"risk.{eps_key}", f"a value < 0.5 for a *_{label} objective (at eps >= 0.5 the risk is 0)", spec.eps)
+    if "rate" not in needs:
+        return
+    if collision is None and detachment is None:
+        raise ConfigError(f"risk: required keys are missing for design.objective {name!r}: the collision "
+                          "(c, eps_collision) or detachment (a, h, eps_detachment) events to count")
+    if collision is not None and not collision.c > 1:
+        _fail("risk.c", "a value > 1 for a *_rate objective (the collision level d/c below the target gap)",
+              collision.c)
+    if detachment is not None and not detachment.a - 1.0 / (detachment.h * cfg["platoon"]["d"]) > 1:
+        _fail("risk.a", "a * d - 1/h > d for a *_rate objective (the detachment level above the target gap)",
+              detachment.a)
+
+
 def _design_checks(cfg, platoon, collision, detachment):
     design = cfg["design"]
     objective = objective_of(cfg)
     constraints = constraints_of(cfg)
     options_of(cfg)
-    specs = {"collision": (collision, "c", "eps_collision"), "detachment": (detachment, "a", "eps_detachment")}
-    for quantity in objective.quantities:
-        if quantity in specs:
-            spec, key, eps_key = specs[quantity]
-            if spec is None:
-                raise ConfigError(f"risk.{key}: required key is missing for design.objective {design['objective']!r}")
-            if not spec.eps < 0.5:
-                _fail(f"risk.{eps_key}", f"a value < 0.5 for a *_{quantity} objective (at eps >= 0.5 the risk is 0)",
-                      spec.eps)
+    _risk_term_checks(cfg, objective, collision, detachment)
+    n = cfg["platoon"]["n"]
+    budget = design.get("vehicle_budget")
+    count = len(budget) if isinstance(budget, (list, tuple)) else (budget.shape or (None,))[0] \
+        if hasattr(budget, "shape") else None   # a vector (list or array) or a single number
+    if count is not None and count != n:
+        _fail("design.vehicle_budget", f"one budget per vehicle (n = {n} values) or a single number", budget)
     beta = cfg["platoon"]["beta"]
     lo = constraints.beta_min if constraints.beta_min is not None else 0.0
     hi = constraints.beta_max if constraints.beta_max is not None else math.inf

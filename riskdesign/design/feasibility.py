@@ -94,7 +94,7 @@ def restore_into_s(w, beta: float, tau: float, m_min: float, *, free_beta: bool,
     Raises
     ------
     UnstableError
-        With β fixed and :math:`\max\_stable\_s_1(\beta\tau) \le 2 m_{min}`.
+        With β fixed and :math:`\max\_stable\_s_1(\beta\tau) \le 4 m_{min}`.
     """
     restored = False
     if tau == 0.0:

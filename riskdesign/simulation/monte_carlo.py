@@ -274,14 +274,23 @@ def _mode_recursion(lam, beta, dt, m):
     return a
 
 
+#: spectral radii this close to 1 are marginal to rounding (the stationary variance does not exist)
+_MARGINAL_RADIUS = 1e-12
+
+
 def _discrete_mode_variance(lam, beta, dt, m, g):
     """Stationary Var(z) of one mode under the recursion, inf if not stable."""
     a = _mode_recursion(lam, beta, dt, m)
-    if np.max(np.abs(np.linalg.eigvals(a))) >= 1.0:
+    # a recursion marginal in exact arithmetic can round to a radius of 1 - 1e-16, and the Lyapunov
+    # system is then singular (LinAlgError): within rounding of the unit circle counts as not stable
+    if np.max(np.abs(np.linalg.eigvals(a))) >= 1.0 - _MARGINAL_RADIUS:
         return math.inf
     noise = np.zeros_like(a)
     noise[1, 1] = g * g * dt
-    p = scipy.linalg.solve_discrete_lyapunov(a, noise)
+    try:
+        p = scipy.linalg.solve_discrete_lyapunov(a, noise)
+    except np.linalg.LinAlgError:
+        return math.inf
     return float(p[0, 0])
 
 
