@@ -2,8 +2,9 @@
 
 The declared ranges and defaults are written out here from the configuration reference
 (docs/config.md); every range is probed at its boundary on both sides with the exact
-``ConfigError`` message.  The strict xfails at the end are the config ranges that are wider than what
-the functions accept (issue 16, last point): the run refuses what the validation let through.
+``ConfigError`` message.  The cases at the end are the config ranges that were wider than what the
+functions accept (issue 16, last point: the run refused what the validation let through); each is now
+refused at validation with its key path.
 """
 
 from __future__ import annotations

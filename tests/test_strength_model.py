@@ -91,7 +91,7 @@ def test_zero_eigenvalue_threshold_is_1e12_of_the_mean_eigenvalue(ratio, disconn
     out = np.asarray(jax.jit(sigma_unchecked)(jnp.asarray(w), 1.0, 0.1, 1.0))
     if disconnected:
         assert np.all(np.isposinf(out))
-    else:   # flag not set: no +inf; the weak gap is finite and huge (sigma_1 see the xfail below)
+    else:   # flag not set: no +inf; the weak gap is finite and huge (sigma_1: the weak-link test below)
         assert not np.any(np.isposinf(out)) and np.isfinite(out[1]) and out[1] > 1e10
 
 

@@ -246,6 +246,6 @@ def test_theorem7_bound_is_infinite_when_the_ratio_is_exactly_one():
         b = tradeoff_bound(n=3, g=float(g), tau=1.0, d=1e6, c=1.0, eps=0.05, m_max=1)
         if b.ratio == 1.0:
             break
-    else:  # pragma: no cover - only if the rounding of x* changes
-        pytest.skip("no g near g0 gives x* = 1.0 exactly")
+    else:  # pragma: no cover - only if the rounding of x* changes: redo the bisection, never skip
+        raise AssertionError("no g near g0 gives x* = 1.0 exactly: find g0 again by bisection on g")
     assert (b.value, b.value_upper, b.tail_low, b.tail_high, b.alphas) == (math.inf, math.inf, math.inf, math.inf, ())

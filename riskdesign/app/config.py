@@ -38,6 +38,8 @@ import pathlib
 import pkgutil
 from typing import Any
 
+import numpy as np
+
 from .._validation import REQUIRED, Param, declared_params, short_repr
 from ..design.problem import OBJECTIVES, DesignConstraints, DesignOptions, Objective
 from ..errors import ConfigError, InvalidArgumentError, InvalidTypeError
@@ -384,9 +386,7 @@ def _design_checks(cfg, platoon, collision, detachment):
     _risk_term_checks(cfg, objective, collision, detachment)
     n = cfg["platoon"]["n"]
     budget = design.get("vehicle_budget")
-    count = len(budget) if isinstance(budget, (list, tuple)) else (budget.shape or (None,))[0] \
-        if hasattr(budget, "shape") else None   # a vector (list or array) or a single number
-    if count is not None and count != n:
+    if budget is not None and np.ndim(budget) == 1 and np.shape(budget)[0] != n:   # a vector, or one number
         _fail("design.vehicle_budget", f"one budget per vehicle (n = {n} values) or a single number", budget)
     beta = cfg["platoon"]["beta"]
     lo = constraints.beta_min if constraints.beta_min is not None else 0.0

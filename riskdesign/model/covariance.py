@@ -49,7 +49,7 @@ from .parameters import Platoon, check_model_inputs, check_platoon_parameters
 from .spectral import laplacian_gap_function
 from ..kernel.stability import max_stable_s1, stability_margin
 
-__all__ = ["gap_covariance", "sigma", "sigma_unchecked", "effective_resistance", "mode_report", "ModeReport"]
+__all__ = ["gap_covariance", "sigma", "sigma_unchecked", "modal_gap_moments", "effective_resistance", "mode_report", "ModeReport"]
 
 
 # eigenvalues below this fraction of the mean non-zero eigenvalue count as
@@ -57,22 +57,10 @@ __all__ = ["gap_covariance", "sigma", "sigma_unchecked", "effective_resistance",
 _ZERO_EIGENVALUE_RTOL = 1e-12
 
 
-def _finite_mode_variance(lam, beta, tau, zero_tol, *, method):
-    """mode_variance with inf (and ~zero modes) replaced by 0: keeps the derivative rule finite."""
-    v = mode_variance(jnp.where(lam > zero_tol, lam, 1.0), beta, tau, method=method)
+def _finite_variance(lam, beta, tau, zero_tol, *, variance, method):
+    """A mode variance with inf (and ~zero modes) replaced by 0: keeps the derivative rule finite."""
+    v = variance(jnp.where(lam > zero_tol, lam, 1.0), beta, tau, method=method)
     return jnp.where(jnp.isfinite(v) & (lam > zero_tol), v, 0.0)
-
-
-def _gap_modal(w, beta, tau, method, *, diagonal):
-    """D phi(L) D^T (or its diagonal) on the non-zero modes and the flag 'connected and every mode inside S'."""
-    lap = unchecked_laplacian(w)
-    n = lap.shape[0]
-    zero_tol = jax.lax.stop_gradient(_ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
-    phi = functools.partial(_finite_mode_variance, method=method)
-    gap_mat, lam = laplacian_gap_function(phi, lap, beta, tau, zero_tol, diagonal=diagonal)
-    lam_rest = jax.lax.stop_gradient(lam[1:])
-    v = mode_variance(lam_rest, beta, tau, method=method)
-    return gap_mat, jnp.all(jnp.isfinite(v)) & jnp.all(lam_rest > zero_tol)
 
 
 def _unknown(w, g, tau, beta):
@@ -80,21 +68,62 @@ def _unknown(w, g, tau, beta):
     return jnp.isnan(g) | jnp.isnan(tau) | jnp.isnan(beta) | jnp.any(jnp.isnan(w))
 
 
+def modal_gap_moments(w, g, tau, beta, *, variance, method, output):
+    r"""The traced core of the gap (or gap-rate) statistics: :math:`g^2 D\varphi(L)D^T` from a mode variance.
+
+    Parameters
+    ----------
+    w : jax.Array (n, n)
+        Symmetric non-negative weights (unchecked).
+    g, tau, beta : scalar
+    variance : callable
+        ``variance(lam, beta, tau, method=...)``: :func:`riskdesign.mode_variance`
+        (gaps) or :func:`riskdesign.kernel.velocity.velocity_mode_variance` (gap rates).
+    method : str
+    output : {"covariance", "sigma"}
+        The (n-1, n-1) covariance, or the (n-1,) standard deviations.
+
+    Returns
+    -------
+    jax.Array
+        ``+inf`` everywhere if a mode is outside S or the graph is disconnected
+        (:math:`\lambda_2 \le 10^{-12}\,\mathrm{tr}(L)/(n-1)`), NaN for NaN input;
+        gradients stay finite in both cases.
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp, riskdesign as rd
+    >>> from riskdesign.model.covariance import modal_gap_moments
+    >>> w = rd.topologies.complete(3, 1.0)
+    >>> s = modal_gap_moments(jnp.asarray(w), 1.0, 0.1, 2.0, variance=rd.mode_variance, method="lyapunov",
+    ...                       output="sigma")
+    >>> bool(jnp.allclose(s, rd.sigma(w, g=1.0, tau=0.1, beta=2.0, method="lyapunov")))
+    True
+    """
+    lap = unchecked_laplacian(w)
+    n = lap.shape[0]
+    zero_tol = jax.lax.stop_gradient(_ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
+    phi = functools.partial(_finite_variance, variance=variance, method=method)
+    # summed from the modes' differences (laplacian_gap_function): no cancellation for weak links
+    gap, lam = laplacian_gap_function(phi, lap, beta, tau, zero_tol, diagonal=output == "sigma")
+    lam_rest = jax.lax.stop_gradient(lam[1:])
+    stable = jnp.all(jnp.isfinite(variance(lam_rest, beta, tau, method=method))) & jnp.all(lam_rest > zero_tol)
+    value = g**2 * gap
+    if output == "sigma":   # the sqrt sees a positive dummy when unstable, so its gradient stays finite
+        value = jnp.where(stable, jnp.sqrt(jnp.where(stable, value, 1.0)), jnp.inf)
+    else:
+        value = jnp.where(stable, value, jnp.inf)
+    return jnp.where(_unknown(w, g, tau, beta), jnp.nan, value)
+
+
 @functools.partial(jax.jit, static_argnames="method")
 def _gap_covariance_core(w, g, tau, beta, method):
-    gap_mat, stable = _gap_modal(w, beta, tau, method, diagonal=False)
-    cov = g**2 * gap_mat
-    return jnp.where(_unknown(w, g, tau, beta), jnp.nan, jnp.where(stable, cov, jnp.inf))
+    return modal_gap_moments(w, g, tau, beta, variance=mode_variance, method=method, output="covariance")
 
 
 @functools.partial(jax.jit, static_argnames="method")
 def _sigma_core(w, g, tau, beta, method):
-    # summed from the modes' differences (laplacian_gap_function): no cancellation for weak links
-    gap_var, stable = _gap_modal(w, beta, tau, method, diagonal=True)
-    var = g**2 * gap_var
-    # the sqrt sees a positive dummy when unstable, so its gradient stays finite
-    sig = jnp.where(stable, jnp.sqrt(jnp.where(stable, var, 1.0)), jnp.inf)
-    return jnp.where(_unknown(w, g, tau, beta), jnp.nan, sig)
+    return modal_gap_moments(w, g, tau, beta, variance=mode_variance, method=method, output="sigma")
 
 
 def sigma_unchecked(weights, g, tau, beta, method: str = DEFAULT_METHOD) -> jax.Array:

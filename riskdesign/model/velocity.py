@@ -47,53 +47,19 @@ import jax.numpy as jnp
 
 from .._config import ensure_float64
 from ..kernel.velocity import DEFAULT_METHOD, METHODS, velocity_mode_variance
-from .covariance import gap_covariance
-from .graph import unchecked_laplacian
+from .covariance import gap_covariance, modal_gap_moments
 from .parameters import Platoon, check_model_inputs
-from .spectral import laplacian_gap_function
 
 __all__ = ["velocity_sigma_unchecked", "velocity_gap_covariance", "velocity_sigma", "joint_gap_covariance"]
 
-# eigenvalues below this fraction of the mean non-zero eigenvalue count as zero
-_ZERO_EIGENVALUE_RTOL = 1e-12
-
-
-def _finite_velocity_variance(lam, beta, tau, zero_tol, *, method):
-    """psi(lam) with inf, NaN and ~zero modes replaced by 0 (keeps the derivative rule finite)."""
-    v = velocity_mode_variance(jnp.where(lam > zero_tol, lam, 1.0), beta, tau, method=method)
-    return jnp.where(jnp.isfinite(v) & (lam > zero_tol), v, 0.0)
-
-
-def _velocity_gap_modal(w, beta, tau, method, *, diagonal):
-    """D psi(L) D^T (or its diagonal) on the non-zero modes and the flag 'connected and every mode inside S'."""
-    lap = unchecked_laplacian(w)
-    n = lap.shape[0]
-    zero_tol = jax.lax.stop_gradient(_ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
-    phi = functools.partial(_finite_velocity_variance, method=method)
-    gap_mat, lam = laplacian_gap_function(phi, lap, beta, tau, zero_tol, diagonal=diagonal)
-    lam_rest = jax.lax.stop_gradient(lam[1:])
-    v = velocity_mode_variance(lam_rest, beta, tau, method=method)
-    return gap_mat, jnp.all(jnp.isfinite(v)) & jnp.all(lam_rest > zero_tol)
-
-
-def _nan_input(w, g, tau, beta):
-    return jnp.isnan(g) | jnp.isnan(tau) | jnp.isnan(beta) | jnp.any(jnp.isnan(w))
-
-
 @functools.partial(jax.jit, static_argnames="method")
 def _velocity_covariance_core(w, g, tau, beta, method):
-    gap_mat, stable = _velocity_gap_modal(w, beta, tau, method, diagonal=False)
-    cov = g**2 * gap_mat
-    return jnp.where(_nan_input(w, g, tau, beta), jnp.nan, jnp.where(stable, cov, jnp.inf))
+    return modal_gap_moments(w, g, tau, beta, variance=velocity_mode_variance, method=method, output="covariance")
 
 
 @functools.partial(jax.jit, static_argnames="method")
 def _velocity_sigma_core(w, g, tau, beta, method):
-    gap_var, stable = _velocity_gap_modal(w, beta, tau, method, diagonal=True)
-    var = g**2 * gap_var
-    # the sqrt sees a positive dummy when unstable, so its gradient stays finite
-    value = jnp.where(stable, jnp.sqrt(jnp.where(stable, var, 1.0)), jnp.inf)
-    return jnp.where(_nan_input(w, g, tau, beta), jnp.nan, value)
+    return modal_gap_moments(w, g, tau, beta, variance=velocity_mode_variance, method=method, output="sigma")
 
 
 def velocity_sigma_unchecked(weights, g, tau, beta, method: str = DEFAULT_METHOD) -> jax.Array:
