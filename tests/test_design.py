@@ -14,6 +14,7 @@ import dataclasses
 import warnings
 
 import jax
+import jax.numpy as jnp
 import networkx as nx
 import numpy as np
 import pytest
@@ -121,17 +122,73 @@ def test_more_masks_match_an_independent_optimiser(kind, n, seed):
 
 
 # ------------------------------------------------------------------------------ all pairs
-@pytest.mark.parametrize("n", [6, pytest.param(10, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("n", [6, 10, 30])
 def test_all_pairs_reach_the_hard_limit_to_1e8(n):
     start = np.asarray(rd.topologies.random_connected(n, p=0.4, seed=n))
     res = rd.optimize(start, P, beta0=2.2)
     star = float(rd.sigma_star(P.g, P.tau))
     _, s1, s2 = rd.f_min()
-    assert res.converged
+    # the best uniform design is the optimum (Lemma 2): certified as a KKT point, no solve needed
+    assert res.converged and res.start == "uniform" and res.kkt_residual <= 1e-8
+    assert res.stop_reason == "converged"
     assert np.max(np.abs(res.sigma / star - 1)) <= 1e-8
     assert res.beta * P.tau == pytest.approx(s2, rel=1e-6)
     lam_tau = np.linalg.eigvalsh(np.diag(res.weights.sum(1)) - res.weights)[1:] * P.tau
     assert np.allclose(lam_tau, s1, rtol=1e-5)
+
+
+def test_a_ring_mask_matches_an_independent_optimiser():
+    # symmetric (every σ_i ties for a uniform design), so the certificate is tried first: whether it holds or
+    # the solver runs, the answer must be the independent optimum
+    n = 6
+    mask = np.asarray(rd.topologies.p_cycle(n, 1, 1.0)) > 0
+    start = np.where(mask, 1.0, 0.0)
+    res = rd.optimize(start, P, beta0=2.0, allowed=mask)
+    rows, cols = np.nonzero(np.triu(mask, 1))
+    ref_value = slsqp_max_sigma(mask, P, start[rows, cols], 2.0, jac="jax")[0]
+    assert res.converged, res.kkt_residual
+    assert res.sigma.max() <= ref_value * (1 + 1e-6)
+    assert abs(res.sigma.max() / ref_value - 1) <= 1e-6
+
+
+def test_the_uniform_path_design_is_not_certified():
+    # the uniform path is 5 % above the optimum (path8 fixture): its KKT residual must say so
+    n = 8
+    prob, _ = D._setup(0.5 * _path_mask(n), P, 2.0, "max_sigma", _path_mask(n), None, None, None, None,
+                       g=None, tau=None, d=None)
+    uniform = D._certified(prob, D._uniform(prob))
+    assert uniform.status == "uniform" and uniform.kkt > 1e-3
+
+
+@pytest.mark.parametrize("mask, tie", [
+    (~np.eye(7, dtype=bool), True), (np.asarray(rd.topologies.p_cycle(7, 1, 1.0)) > 0, True), (np.asarray(rd.topologies.p_cycle(7, 2, 1.0)) > 0, True),
+   
+    (rd.topologies.communication_range(7, 1), False), (rd.topologies.communication_range(7, 2), False)])
+def test_gaps_tie_exactly_when_uniform_designs_have_equal_sigma(mask, tie):
+    lam, q = np.linalg.eigh(np.diag(mask.sum(1)) - mask.astype(float))
+    assert D._gaps_tie(lam, q) is tie
+    # independent: σ of uniform designs through the public rd.sigma at several gains and β
+    for r, beta in [(0.3, 1.5), (1.1, 2.5), (2.0, 4.0)]:
+        sig = np.asarray(rd.sigma(r * mask.astype(float), g=1.0, tau=0.05, beta=beta))
+        assert bool(np.ptp(sig) <= 1e-12 * sig.max()) is tie
+
+
+def test_certify_finds_the_multipliers_of_an_active_bound_and_rejects_other_points():
+    from riskdesign.design.solver import NLP, certify
+
+    def values(z, p):   # min (z0 - 2)^2 + z1^2  on 0 <= z0 <= 1: optimum z = (1, 0), z_u = (2, 0)
+        return (z[0] - 2.0) ** 2 + z[1] ** 2, jnp.zeros(0), jnp.array(True), None
+
+    def derivatives(z, p, cache):
+        return jnp.array([2.0 * (z[0] - 2.0), 2.0 * z[1]]), jnp.zeros((0, 2)), None
+
+    nlp = NLP(values, derivatives)
+    lower, upper = np.array([0.0, -np.inf]), np.array([1.0, np.inf])
+    at = certify(nlp, np.array([1.0, 0.0]), lower, upper, None)
+    assert at.kkt <= 1e-14 and at.zu[0] == pytest.approx(2.0, abs=1e-14)
+    # off the optimum by 1e-3 in z1, and off the bound (so no multiplier may help): E_0 is the gradient
+    assert certify(nlp, np.array([1.0, 1e-3]), lower, upper, None).kkt == pytest.approx(2e-3, rel=1e-9)
+    assert certify(nlp, np.array([0.9, 0.0]), lower, upper, None).kkt == pytest.approx(2.2, rel=1e-9)
 
 
 def test_risk_objectives_have_the_argmin_of_sigma():

@@ -29,6 +29,10 @@ from riskdesign.errors import InvalidArgumentError, TaskError
 distributed = pytest.importorskip("distributed", reason="Dask is the riskdesign[dask] extra (in the test extra)")
 import cloudpickle  # noqa: E402  (a dependency of distributed)
 
+# what the client process had before any cluster started: the default handler, or SIG_IGN when pytest
+# itself runs as a background job of a non-interactive shell (which starts it with SIGINT ignored)
+_SIGINT_BEFORE = signal.getsignal(signal.SIGINT)
+
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 SWEEP = {"experiment": "sweep", "platoon": {"n": 6, "g": 1.0, "tau": 0.1, "d": 1.0, "beta": 2.0},
@@ -217,10 +221,8 @@ def _sigint_handler(_):
 def test_local_workers_leave_ctrl_c_to_the_client(pool):
     # Ctrl-C reaches the whole process group: the workers ignore it (no traceback per worker) ...
     assert all(o.result for o in pool.map(_sigint_handler, [0, 1, 2, 3]))
-    import signal
-
     # ... and the client's own handler is back after the cluster start
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is _SIGINT_BEFORE
 
 
 def _where_am_i(_):

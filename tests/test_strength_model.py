@@ -134,3 +134,14 @@ def test_a_single_nan_parameter_gives_nan_under_jit(which):
     assert np.all(np.isnan(np.asarray(out)))
     cov = jax.jit(lambda g, tau, beta: rd.gap_covariance(w, g=g, tau=tau, beta=beta))(**args)
     assert np.all(np.isnan(np.asarray(cov)))
+
+
+def test_a_single_nan_weight_gives_nan_under_jit():
+    # a NaN weight (traced, unchecked) is unknown input: NaN everywhere, not +inf ("unstable": eigh of a NaN matrix
+    # gives NaN eigenvalues, whose mode variances are not finite, which alone would set the stability flag)
+    w = np.array([[0.0, 1.0, 0.5], [1.0, 0.0, 1.0], [0.5, 1.0, 0.0]])
+    w[0, 2] = w[2, 0] = math.nan
+    out = jax.jit(sigma_unchecked)(jnp.asarray(w), 1.0, 0.1, 1.0)
+    assert out.shape == (2,) and np.all(np.isnan(np.asarray(out)))
+    cov = jax.jit(lambda w: rd.gap_covariance(w, g=1.0, tau=0.1, beta=1.0))(jnp.asarray(w))
+    assert cov.shape == (2, 2) and np.all(np.isnan(np.asarray(cov)))

@@ -205,11 +205,6 @@ def unpack(z, lay: Layout, p):
     return k, beta, t
 
 
-def _dk_dz(lay: Layout, p):
-    """∂k/∂z_k as an (m, n_k) matrix."""
-    return p["k0"][:, None] if lay.scale else p["k_scale"] * jnp.eye(lay.m)
-
-
 def _vehicle_sums(k, p, n):
     """Σ_j k_ij for every vehicle i (each link counts for both ends)."""
     return jax.ops.segment_sum(k, p["rows"], n) + jax.ops.segment_sum(k, p["cols"], n)
@@ -293,15 +288,19 @@ def _features(z, lay: Layout, p) -> _Cache:
     return _Cache(md, beta, phi, bound, phi_v, flat, dlam_bound, dxi)
 
 
-def _link_map(lay: Layout, p):
-    """∂(k, β)/∂z as an (m+1, N) matrix."""
+def _through_link_map(x, lay: Layout, p):
+    """``x @ ∂(k, β)/∂z`` for x (r, m+1): the link map applied by columns, never formed.
+
+    The map is diagonal on the links (``k = k_scale z_k``; with ``scale`` one
+    column ``k0``), one entry for β and zero on the epigraph variables t:
+    forming it as an (m+1, N) matrix made the Jacobian's product O(r m²) --
+    at n = 100 all pairs (m = 4950) 5e9 flops per accepted step, ten times the
+    Jacobian of σ itself.
+    """
     n_b, n_t = int(lay.free_beta), len(lay.max_terms)
-    dk = _dk_dz(lay, p)
-    top = jnp.concatenate([dk, jnp.zeros((lay.m, n_b + n_t))], axis=1)
-    beta_row = jnp.zeros((1, lay.n_vars))
-    if lay.free_beta:
-        beta_row = beta_row.at[0, lay.n_k].set(p["beta_scale"])
-    return jnp.concatenate([top, beta_row], axis=0)
+    on_k = x[:, :lay.m] @ p["k0"][:, None] if lay.scale else x[:, :lay.m] * p["k_scale"]
+    on_beta = x[:, lay.m:] * p["beta_scale"] if n_b else jnp.zeros((x.shape[0], 0))
+    return jnp.concatenate([on_k, on_beta, jnp.zeros((x.shape[0], n_t))], axis=1)
 
 
 def _one_gain_jacobian(cache: _Cache, lay: Layout, p, kernel):
@@ -364,7 +363,7 @@ def _feature_jacobian(cache: _Cache, lay: Layout, p):
         velocity = (sigma_v, dsv_dk, dsv_dbeta, kernel_v)
     n_t = len(lay.max_terms)
     dt = jnp.zeros((n_t, lay.n_vars)).at[:, lay.n_vars - n_t:].set(jnp.eye(n_t))
-    return jnp.concatenate([on_kb @ _link_map(lay, p), dt], axis=0), (dsig_dk, dsig_dbeta, kernel, velocity)
+    return jnp.concatenate([_through_link_map(on_kb, lay, p), dt], axis=0), (dsig_dk, dsig_dbeta, kernel, velocity)
 
 
 def _admissible(md, beta, bound, lay: Layout, p):
@@ -416,8 +415,8 @@ def build_nlp(lay: Layout) -> NLP:
             # the bound's own curvature in β (its Jacobian row is in feature_jac)
             bound_weight = _split(weights, lay)[7]
             h_kb = h_kb.at[-1, -1].add(bound_weight * p["tau"] ** 2 * cache.bound[2])
-        link = _link_map(lay, p)
-        return link.T @ h_kb @ link + feature_jac.T @ outer @ feature_jac
+        on_z = _through_link_map(_through_link_map(h_kb, lay, p).T, lay, p)   # linkᵀ H link
+        return on_z + feature_jac.T @ outer @ feature_jac
 
     def lift(z, f, c, c_old, p):
         # raise each epigraph variable t_a until its rows keep 1 % of their old slack: an exact move

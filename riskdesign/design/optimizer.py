@@ -14,7 +14,11 @@ How
 2. The **best uniform-gain design** on the same links (one common weight r
    and β) is computed first: it is the natural start and the guard — the
    returned design is never worse than it (a warning says so when the
-   solver's design was, and the uniform one is returned).
+   solver's design was, and the uniform one is returned).  On a symmetric
+   mask (every uniform design has equal σ_i: all pairs, rings) it is first
+   *certified* (:func:`riskdesign.design.solver.certify`): a KKT residual of
+   the full problem at most ``options.tol`` returns it as converged without
+   a solve (on all pairs it is the optimum, Lemma 2).
 3. The design problem is solved as a smooth nonlinear program
    (:mod:`riskdesign.design.objective`: epigraph form for ``max_*`` terms,
    smooth stability and connectivity constraints, bounds, budgets) by the
@@ -53,7 +57,8 @@ from ..model.sensitivity import mode_values
 from .objective import Layout, build_nlp, objective_value, risk_cuts, risk_loads, unpack
 from .problem import DesignConstraints, DesignOptions, Objective, as_objective
 from .result import DesignResult
-from .solver import STATUS, SolverOptions, phase_one, prepare, solve
+from .solver import (STATUS, SolverOptions, certify, in_background, phase_one, point_program, prepare, quick_compiled,
+                     solve)
 
 __all__ = ["optimize", "design_objective"]
 
@@ -297,8 +302,21 @@ def _build(prob: _Problem, w_start: np.ndarray, beta_start: float, scale: bool, 
     if scaled:
         p = _scale_objective(prob, lay, p, z0)
     opts = SolverOptions(tol=prob.options.tol, max_iter=prob.options.max_iter, hessian=hessian,
-                         memory=prob.options.memory)
+                         memory=prob.options.memory, mu0=_initial_mu(lay))
     return build_nlp(lay), z0, lower, upper, p, lay, opts
+
+
+def _initial_mu(lay: Layout) -> float:
+    """The first barrier parameter: 0.1 shared by the epigraph rows (0.1 / their number).
+
+    On the central path each epigraph row keeps a slack μ / y_i and the
+    multipliers of one term sum to its weight, so the variable t sits about
+    μ·(rows) above the largest load: with IPOPT's default μ0 = 0.1 and 299
+    rows (n = 300) t first rose from 1 to 30 (scaled), and the solver spent
+    140 of its iterations getting back.  Measured on six masks (n = 8-50):
+    20-35 % fewer iterations, the same optima to 1e-9.
+    """
+    return 0.1 / max(1, (lay.n - 1) * len(lay.max_terms))
 
 
 def _host_unpack(z, lay: Layout, p):
@@ -478,9 +496,12 @@ def _uniform(prob: _Problem) -> _Run:
                                    "can meet with the stability margin, got none (relax xi_max, the budgets, k_max "
                                    "or m_min)")
     spec, data = _uniform_setup(prob, lam_unit, q_unit, r_lo, min(caps))
+    # ~200 host calls of a small program: compiled without LLVM's optimisations (measured at n = 10: compile
+    # 0.81 -> 0.52 s, the same 1.5 ms per call)
+    program = quick_compiled(_uniform_objective, (jnp.zeros(2), data), {"spec": spec})
 
     def objective(x):
-        return float(_uniform_objective(jnp.asarray(x, dtype=jnp.float64), data, spec))
+        return float(program(jnp.asarray(x, dtype=jnp.float64), data))
 
     import scipy.optimize as so
 
@@ -494,11 +515,115 @@ def _uniform(prob: _Problem) -> _Run:
                                  options={"xatol": 1e-10, "maxiter": 500})
         x = np.array([res.x, 0.0])
     nit, nfev = int(res.nit), int(res.nfev)
+    x, polish_evaluations = _newton_polish(objective, x if prob.free_beta else x[:1])
+    x = np.concatenate([x, [0.0]])[:2]
+    nfev += polish_evaluations
     r, beta = design(x)
     # the reported value through the same evaluation as the solver's designs (the guard compares the two)
     value = _true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
     return _Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
                 evaluations=nfev, history=np.zeros((0, 4)), multipliers=None)
+
+
+def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
+    """Newton steps with central differences on a 1- or 2-variable objective, kept while they lower it.
+
+    Nelder–Mead (and Brent) stop where function values stop resolving the
+    minimum, about sqrt(eps) ≈ 1e-8 from it in x; the KKT residual of the
+    uniform design (:func:`_certified`) is proportional to that distance.
+    Where the objective is smooth (on symmetric masks every σ_i ties, so the
+    maximum is a smooth function) Newton's method with a difference gradient
+    (step 1e-5: truncation and rounding errors both ~1e-11) and a difference
+    Hessian (step 1e-3) goes on to ~1e-11; where it is not (a kink of the
+    maximum) the first step fails to lower the objective and x is kept.
+    Returns (x, evaluations).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    count = 1
+    fx = fun(np.concatenate([x, [0.0]])[:2])
+    if not math.isfinite(fx):
+        return x, count
+    for _ in range(steps):
+        grad, hess, used = _differences(lambda v: fun(np.concatenate([v, [0.0]])[:2]), x, fx)
+        count += used
+        try:
+            if np.any(np.linalg.eigvalsh(hess) <= 0):
+                break
+            step = -np.linalg.solve(hess, grad)
+        except np.linalg.LinAlgError:
+            break
+        trial = x + step
+        f_trial = fun(np.concatenate([trial, [0.0]])[:2])
+        count += 1
+        if not f_trial <= fx:
+            break
+        x, fx = trial, f_trial
+        if np.max(np.abs(step)) < 1e-12:
+            break
+    return x, count
+
+
+def _differences(fun: Callable, x: np.ndarray, fx: float, h_grad: float = 1e-5, h_hess: float = 1e-3):
+    """Central-difference gradient and Hessian of ``fun`` at x (1 or 2 variables); returns (g, H, evaluations)."""
+    dim = x.size
+    eye = np.eye(dim)
+    grad = np.array([(fun(x + h_grad * e) - fun(x - h_grad * e)) / (2 * h_grad) for e in eye])
+    hess = np.empty((dim, dim))
+    for i in range(dim):
+        hess[i, i] = (fun(x + h_hess * eye[i]) - 2 * fx + fun(x - h_hess * eye[i])) / h_hess**2
+        for j in range(i):
+            pp, pm = fun(x + h_hess * (eye[i] + eye[j])), fun(x + h_hess * (eye[i] - eye[j]))
+            mp, mm = fun(x - h_hess * (eye[i] - eye[j])), fun(x - h_hess * (eye[i] + eye[j]))
+            hess[i, j] = hess[j, i] = (pp - pm - mp + mm) / (4 * h_hess**2)
+    return grad, hess, 2 * dim + 2 * dim + 4 * dim * (dim - 1) // 2
+
+
+def _gaps_tie(lam: np.ndarray, q: np.ndarray) -> bool:
+    """Whether every uniform design r·A on the mask A gives equal σ_i (for all r and β).
+
+    σ_i² = g² Σ_j φ(rλ_j) u_ij² with u = D Q (the gaps' differences of the
+    mask's eigenvectors): equal for every φ iff, on every eigenvalue cluster
+    C (an eigenspace), Σ_{j∈C} u_ij² is the same for all gaps i — true on
+    symmetric masks (all pairs, a ring), where the uniform design can be the
+    optimum of the full problem (:func:`_certified`).
+    """
+    lam, q = lam[1:], q[:, 1:]
+    u2 = np.diff(q, axis=0) ** 2
+    scale = max(float(lam[-1]), 1e-300)
+    start = 0
+    for j in range(1, lam.size + 1):
+        if j == lam.size or lam[j] - lam[j - 1] > 1e-9 * scale:
+            sums = u2[:, start:j].sum(axis=1)
+            if np.ptp(sums) > 1e-9 * max(float(np.max(sums)), 1e-300):
+                return False
+            start = j
+    return True
+
+
+def _certified(prob: _Problem, run: _Run) -> _Run:
+    """A design with its KKT residual as a point of the full problem (every allowed link free).
+
+    :func:`~riskdesign.design.solver.certify` at the design (epigraph
+    variables on the largest load, least-squares multipliers).  A residual at
+    most ``options.tol`` makes the design as converged as a solve would (the
+    uniform design on all pairs is the optimum, Lemma 2) and its status
+    becomes ``converged``.  The residual is +inf where the design cannot be
+    evaluated as a point of the problem (outside S, or moved inside k_min).
+    """
+    if not math.isfinite(run.value):
+        return dataclasses.replace(run, kkt=math.inf)
+    nlp, z, lower, upper, p, lay, _ = _build(prob, run.w, run.beta, False)
+    if not np.allclose(_design_of(prob, z, lay, p)[0], run.w, rtol=1e-14, atol=0.0):
+        return dataclasses.replace(run, kkt=math.inf)   # _build moved the start inside k_min: another point
+    z = np.asarray(z).copy()
+    # the epigraph rows' loads are scaled to 1 at exactly this design (_scale_objective): t = 1 is the largest load
+    z[lay.n_vars - len(lay.max_terms):] = 1.0
+    cert = certify(nlp, z, lower, upper, p)
+    if not cert.kkt <= prob.options.tol:
+        return dataclasses.replace(run, kkt=cert.kkt)
+    n_rows = (prob.n - 1) * len(lay.max_terms)
+    return dataclasses.replace(run, kkt=cert.kkt, status="converged",
+                               multipliers=cert.y[:n_rows] if n_rows else None)
 
 
 def _uniform_setup(prob: _Problem, lam_unit, q_unit, r_lo: float, cap: float):
@@ -733,10 +858,22 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
         # one common gain on the start's pattern: the problem itself is the uniform design
         run = _solve_from(prob, w_given, beta_given, scale=True)
         return (run, "given"), [run], None
-    # compile the solver in the background while the uniform design is found on the host
     nlp, z0, lower, upper, p, _, solver_options = _build(prob, w_given, beta_given, False, scaled=False)
-    prepare(nlp, z0, lower, upper, p, solver_options)
+    # on a symmetric mask the uniform design may be the optimum: find it and try to certify it first (and
+    # compile the solver only if that fails); elsewhere compile in the background while it is found on the host
+    symmetric = opts.uniform_guard and opts.n_starts == 1 and _gaps_tie(*np.linalg.eigh(
+        unchecked_laplacian(prob.mask.astype(np.float64))))
+    if symmetric:
+        # compile σ (the uniform design's true value) and the certificate's program while Nelder–Mead runs
+        in_background(lambda: _sigmas(prob, w_given, beta_given))
+        in_background(lambda: point_program(nlp)(z0, p))
+    else:
+        prepare(nlp, z0, lower, upper, p, solver_options)
     uniform = _uniform(prob) if opts.uniform_guard else None
+    if symmetric:
+        uniform = _certified(prob, uniform)
+        if uniform.status == "converged":
+            return (uniform, "uniform"), [uniform], uniform
     starts = [("given", w_given, beta_given)]
     if uniform is not None:
         # the uniform optimum may sit on a budget or Ξ_max: start strictly inside (1 % margins)
@@ -780,6 +917,8 @@ def _finish(prob: _Problem, best, runs, uniform: _Run | None, start_time: float,
         warnings.warn(f"optimize: the solver's design (objective {run.value:.6g}, from the {label} start) is worse "
                       f"than the best uniform-gain design on the same links ({uniform.value:.6g}); returning the "
                       "uniform design: try options.n_starts >= 2", RiskDesignWarning, stacklevel=3)
+        if math.isnan(uniform.kkt):
+            uniform = _certified(prob, uniform)   # report its KKT residual (it may even be optimal)
         run, label, reason = uniform, "uniform", "uniform"
         converged = uniform.status == "converged"
     elif not converged:

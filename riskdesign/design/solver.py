@@ -64,7 +64,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["NLP", "SolverOptions", "SolverResult", "solve", "prepare", "phase_one", "STATUS"]
+__all__ = ["NLP", "SolverOptions", "SolverResult", "Certificate", "solve", "certify", "point_program", "prepare", "in_background", "quick_compiled",
+           "phase_one", "STATUS"]
 
 #: status codes of :class:`SolverResult`
 STATUS = {0: "running", 1: "converged", 2: "max_iter", 3: "line_search", 4: "non_finite", 5: "infeasible_start",
@@ -293,10 +294,10 @@ class _State(NamedTuple):
     errors: jax.Array      # (E_0, stationarity, complementarity) at the iterate
 
 
-def _gaps(z, bounds):
+def _gaps(z, bounds, xp=jnp):
     """Distances to the bounds (1 where there is no bound, so logs and quotients stay finite)."""
-    gl = jnp.where(bounds.has_l, z - jnp.where(bounds.has_l, bounds.lower, 0.0), 1.0)
-    gu = jnp.where(bounds.has_u, jnp.where(bounds.has_u, bounds.upper, 0.0) - z, 1.0)
+    gl = xp.where(bounds.has_l, z - xp.where(bounds.has_l, bounds.lower, 0.0), 1.0)
+    gu = xp.where(bounds.has_u, xp.where(bounds.has_u, bounds.upper, 0.0) - z, 1.0)
     return gl, gu
 
 
@@ -307,19 +308,19 @@ def _barrier(f, c, z, mu, bounds):
     return f - mu * logs
 
 
-def _errors(pt: _Point, y, zl, zu, bounds, mu):
-    """(E_mu, stationarity, complementarity incl. the duality gap when mu = 0)."""
-    gl, gu = _gaps(pt.z, bounds)
-    n_mult = y.size + jnp.sum(bounds.has_l) + jnp.sum(bounds.has_u)
-    total = jnp.sum(jnp.abs(y)) + jnp.sum(jnp.abs(zl)) + jnp.sum(jnp.abs(zu))
-    s_d = jnp.maximum(_S_MAX, total / jnp.maximum(n_mult, 1)) / _S_MAX
-    stat = jnp.max(jnp.abs(pt.grad + pt.jac.T @ y - zl + zu), initial=0.0) / s_d
-    pairs = jnp.concatenate([-pt.c * y, jnp.where(bounds.has_l, gl * zl, mu), jnp.where(bounds.has_u, gu * zu, mu)])
-    comp = jnp.max(jnp.abs(pairs - mu), initial=0.0)
-    gap = jnp.sum(jnp.where(jnp.concatenate([jnp.ones_like(y, bool), bounds.has_l, bounds.has_u]), pairs, 0.0))
-    comp = jnp.maximum(comp, jnp.where(mu == 0.0, gap, 0.0)) / s_d
-    infeasible = jnp.max(jnp.maximum(pt.c, 0.0), initial=0.0)
-    return jnp.maximum(jnp.maximum(stat, comp), infeasible), stat, comp
+def _errors(pt: _Point, y, zl, zu, bounds, mu, xp=jnp):
+    """(E_mu, stationarity, complementarity incl. the duality gap when mu = 0); ``xp``: jax.numpy or numpy."""
+    gl, gu = _gaps(pt.z, bounds, xp)
+    n_mult = y.size + xp.sum(bounds.has_l) + xp.sum(bounds.has_u)
+    total = xp.sum(xp.abs(y)) + xp.sum(xp.abs(zl)) + xp.sum(xp.abs(zu))
+    s_d = xp.maximum(_S_MAX, total / xp.maximum(n_mult, 1)) / _S_MAX
+    stat = xp.max(xp.abs(pt.grad + pt.jac.T @ y - zl + zu), initial=0.0) / s_d
+    pairs = xp.concatenate([-pt.c * y, xp.where(bounds.has_l, gl * zl, mu), xp.where(bounds.has_u, gu * zu, mu)])
+    comp = xp.max(xp.abs(pairs - mu), initial=0.0)
+    gap = xp.sum(xp.where(xp.concatenate([xp.ones_like(y, bool), bounds.has_l, bounds.has_u]), pairs, 0.0))
+    comp = xp.maximum(comp, xp.where(mu == 0.0, gap, 0.0)) / s_d
+    infeasible = xp.max(xp.maximum(pt.c, 0.0), initial=0.0)
+    return xp.maximum(xp.maximum(stat, comp), infeasible), stat, comp
 
 
 def _fraction_to_boundary(x, dx, tau_fb):
@@ -469,8 +470,10 @@ def clear_compiled() -> None:
             future.cancel()   # not started yet: never compiled; running ones finish and are dropped
     _PENDING.clear()
     _COMPILED.clear()
+    _QUICK_PROGRAMS.clear()
     _cached_programs.cache_clear()
     _phase_one_nlp.cache_clear()
+    point_program.cache_clear()
 
 
 def _pool():
@@ -480,6 +483,15 @@ def _pool():
 
         _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="riskdesign-compile")
     return _POOL
+
+
+def in_background(function: Callable):
+    """Run ``function()`` on the solver's two compile threads; returns its ``concurrent.futures.Future``.
+
+    For warming up compiled programs (JAX's compilation caches are shared by
+    threads; XLA compiles without holding the GIL) while the caller works.
+    """
+    return _pool().submit(function)
 
 
 def _signature(tree) -> tuple:
@@ -508,6 +520,24 @@ def _quick_compile(n_vars: int) -> dict:
     if n_vars <= _QUICK_DIRECTION_VARIABLES:
         quick["direction"] = _QUICK
     return quick
+
+
+_QUICK_PROGRAMS: dict = {}
+
+
+def quick_compiled(function: Callable, args: tuple, static: dict | None = None):
+    """The jitted ``function`` compiled for ``args`` (and its ``static`` keywords) with ``_QUICK``, cached.
+
+    For small host-driven programs called many times from Python (the
+    uniform-gain search) whose run time does not depend on LLVM's
+    optimisations; call the result with ``args`` only.  Dropped by
+    :func:`clear_compiled`.
+    """
+    static = static or {}
+    key = (function, tuple(sorted(static.items())), _signature(args))
+    if key not in _QUICK_PROGRAMS:
+        _QUICK_PROGRAMS[key] = function.lower(*args, **static).compile(compiler_options=_QUICK)
+    return _QUICK_PROGRAMS[key]
 
 
 def _key(nlp: NLP, options: SolverOptions, z0, lower, upper, params):
@@ -613,6 +643,106 @@ def solve(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverOpt
                         stationarity=errors[1], complementarity=errors[2], mu=st.mu,
                         iterations=np.int32(int(st.iteration) - 1), evaluations=st.evaluations, status=st.status,
                         history=st.history)
+
+
+class Certificate(NamedTuple):
+    """First-order optimality of one given point (:func:`certify`)."""
+
+    kkt: float              # scaled KKT error E_0 (as in SolverResult), +inf where the point is not admissible
+    stationarity: float
+    complementarity: float
+    y: np.ndarray           # least-squares multipliers of c(z) <= 0
+    zl: np.ndarray
+    zu: np.ndarray
+
+
+@functools.lru_cache(maxsize=32)
+def point_program(nlp: NLP):
+    """The jitted ``z, params -> (F, c, ok, ∇F, J)`` of ``nlp`` (one per NLP; used by :func:`certify`)."""
+
+    def point(z, params):
+        f, c, ok, cache = nlp.values(z, params)
+        grad, jac, _ = nlp.derivatives(z, params, cache)
+        return f, c, ok, grad, jac
+
+    return jax.jit(point)
+
+
+def certify(nlp: NLP, z, lower, upper, params, *, active: float = 1e-8) -> Certificate:
+    r"""The KKT error E_0 of the point ``z`` itself, with the multipliers that make it smallest.
+
+    What :func:`solve` reports at its last iterate, for a point found some
+    other way (a uniform-gain design, a closed form): if ``kkt <= tol`` the
+    point is a first-order optimal (KKT) point of the problem and no solve is
+    needed.  The multipliers are the nonnegative least-squares solution of
+    stationarity and complementarity together,
+
+    .. math::
+
+        \min_{y, z_l, z_u \ge 0}\ \|\nabla F + J^T y - z_l + z_u\|^2
+        + \|c \circ y\|^2 + \|(z - l)\circ z_l\|^2 + \|(u - z)\circ z_u\|^2
+
+    (the standard least-squares multiplier estimate of SQP codes, with
+    complementarity so that inactive rows get no weight); bound multipliers
+    are allowed only on bounds within ``active`` (relative) of ``z``.  The
+    point may lie on constraints (c = 0) but not beyond them (E_0 counts
+    max(c, 0)).
+
+    Parameters
+    ----------
+    nlp : NLP
+    z, lower, upper : array (N,)
+    params : pytree
+    active : float
+        Relative distance below which a bound may carry a multiplier.
+
+    Returns
+    -------
+    Certificate
+
+    Examples
+    --------
+    >>> import jax.numpy as jnp, numpy as np
+    >>> from riskdesign.design.solver import NLP, certify
+    >>> def values(z, p):   # min (z0-2)^2 + (z1-1)^2  s.t.  z0 + z1 <= 2: optimum (1.5, 0.5), y = 1
+    ...     return (z[0] - 2) ** 2 + (z[1] - 1) ** 2, jnp.array([z[0] + z[1] - 2]), jnp.array(True), None
+    >>> def derivatives(z, p, cache):
+    ...     return jnp.array([2 * (z[0] - 2), 2 * (z[1] - 1)]), jnp.ones((1, 2)), None
+    >>> free = np.full(2, np.inf)
+    >>> cert = certify(NLP(values, derivatives), np.array([1.5, 0.5]), -free, free, None)
+    >>> float(cert.kkt) < 1e-12, round(float(cert.y[0]), 12)
+    (True, 1.0)
+    >>> float(certify(NLP(values, derivatives), np.array([1.0, 0.5]), -free, free, None).kkt) > 0.1
+    True
+    """
+    import scipy.optimize as so
+
+    z, lower, upper = (np.asarray(x, dtype=np.float64) for x in (z, lower, upper))
+    f, c, ok, grad, jac = (np.asarray(x) for x in point_program(nlp)(jnp.asarray(z), params))
+    n, p = z.size, c.size
+    if not (bool(ok) and np.all(np.isfinite(grad)) and np.all(np.isfinite(jac)) and np.all(np.isfinite(c))):
+        return Certificate(np.inf, np.inf, np.inf, np.zeros(p), np.zeros(n), np.zeros(n))
+    bounds = _Bounds(lower, upper, np.isfinite(lower), np.isfinite(upper))
+    gl, gu = _gaps(z, bounds, np)
+    reach = active * np.maximum(1.0, np.abs(z))
+    on_l = np.flatnonzero(bounds.has_l & (gl <= reach))
+    on_u = np.flatnonzero(bounds.has_u & (gu <= reach))
+    k_l, k_u = on_l.size, on_u.size
+    a = np.zeros((n + p + k_l + k_u, p + k_l + k_u))
+    a[:n, :p] = jac.T
+    a[on_l, p + np.arange(k_l)] = -1.0
+    a[on_u, p + k_l + np.arange(k_u)] = 1.0
+    a[n + np.arange(p), np.arange(p)] = -c
+    a[n + p + np.arange(k_l), p + np.arange(k_l)] = gl[on_l]
+    a[n + p + k_l + np.arange(k_u), p + k_l + np.arange(k_u)] = gu[on_u]
+    b = np.concatenate([-grad, np.zeros(p + k_l + k_u)])
+    # (scipy's nnls aborts the process on a matrix without columns)
+    sol = so.nnls(a, b, maxiter=50 * a.shape[1] + 100)[0] if a.shape[1] else np.zeros(0)
+    y = sol[:p]
+    zl, zu = np.zeros(n), np.zeros(n)
+    zl[on_l], zu[on_u] = sol[p:p + k_l], sol[p + k_l:]
+    e0, stat, comp = _errors(_Point(z, f, c, grad, jac), y, zl, zu, bounds, 0.0, np)
+    return Certificate(float(e0), float(stat), float(comp), y, zl, zu)
 
 
 @functools.lru_cache(maxsize=32)
