@@ -39,8 +39,9 @@ def pytest_unconfigure(config):
         shutil.rmtree(_CACHE_DIR, ignore_errors=True)
 
 
-#: resident memory above which the compiled code is dropped after a test file (the suite must stay under 3 GB)
-RELEASE_ABOVE_BYTES = 1.8e9
+#: resident memory above which the compiled code is dropped after a test file (the suite must stay under 3 GB:
+#: with the README's ``-n 2`` two pytest-xdist workers share that, so each keeps less)
+RELEASE_ABOVE_BYTES = 1.25e9 if os.environ.get("PYTEST_XDIST_WORKER") else 1.8e9
 
 
 def _resident_bytes() -> float:

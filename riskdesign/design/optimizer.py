@@ -62,8 +62,12 @@ from .solver import (STATUS, SolverOptions, certify, in_background, phase_one, p
 
 __all__ = ["optimize", "design_objective"]
 
-#: largest estimated flop count of one exact Hessian, n (m n² + m² n), before BFGS is used instead
-_EXACT_HESSIAN_FLOPS = 4e8
+#: largest estimated flop count of one exact Hessian, n (m n² + m² n), before BFGS is used instead.  Dense BFGS
+#: does not learn the curvature of these problems beyond a few hundred variables: measured (2026-12-18, loaded
+#: machine) n = 100 range 2: BFGS 500 iterations unconverged (KKT 2.7e-6) in 23 s, exact 27 iterations in 6.9 s
+#: with compilation; range 3: 500 unconverged in 28 s against 28 in 9.1 s; n = 300 range 3 (9.6e10 flops,
+#: ~4 s per Hessian): BFGS 500 unconverged (1.8e-5), exact converged in 69 iterations, 300 s, 1.2 GB
+_EXACT_HESSIAN_FLOPS = 1e11
 _SAFE_EPS = 0.25  # stand-in ε of an unused risk term (keeps the unused branch finite)
 
 
@@ -389,7 +393,7 @@ def _xi(w: np.ndarray) -> float:
 
 
 def _hessian_kind(prob: _Problem, scale: bool) -> str:
-    """Exact Hessian where one costs at most ~4e8 flops, dense BFGS up to ``dense_limit`` variables, else L-BFGS."""
+    """Exact Hessian where one costs at most ~1e11 flops, dense BFGS up to ``dense_limit`` variables, else L-BFGS."""
     kind = prob.options.hessian
     if scale:
         return "dense"   # two or three variables

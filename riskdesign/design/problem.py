@@ -238,7 +238,7 @@ class DesignOptions:
         Hessian of the Lagrangian: exact (second-order Daleckii–Krein, cost
         :math:`O(n(mn^2 + m^2n))` per iteration for m links), dense BFGS,
         limited-memory BFGS, or ``auto``: exact where one Hessian costs at
-        most ~4e8 flops, else dense BFGS up to ``dense_limit`` variables, else L-BFGS.
+        most ~1e11 flops, else dense BFGS up to ``dense_limit`` variables, else L-BFGS.
     memory : int
         Pairs kept by limited-memory BFGS.
     dense_limit : int
