@@ -146,9 +146,16 @@ def table_n20():
             ratio = "inf" if t is None else f"{t / t_ours:.1f}"
             print(f"  {name:<44}{fmt_time(t):>14}{clock.best() / reference - 1:>24.2e}{len(clock.trace):>8}"
                   f"{ratio:>9}")
-        print(f"  ours: {res.n_iter} interior-point iterations, KKT residual {res.kkt_residual:.1e}, "
+        print(f"  ours: {_how(res)}, KKT residual {res.kkt_residual:.1e}, "
               f"converged = {res.converged}, total wall {t_ours * 1e3:.1f} ms")
     return rows
+
+
+def _how(res) -> str:
+    """How the design was found: interior-point iterations, or the certified uniform design (no solve)."""
+    if res.start == "uniform" and res.converged and len(res.history) == 0:
+        return f"the uniform design, certified as a KKT point (no solve; {res.n_iter} uniform-search iterations)"
+    return f"{res.n_iter} interior-point iterations from the {res.start} start"
 
 
 def large(n, r):
@@ -162,7 +169,7 @@ def large(n, r):
     warm = time.perf_counter() - start
     ref = float(rd.sigma_star(G, TAU)) if r is None else res.uniform_objective
     print(f"\nn = {n}, {'all pairs' if r is None else f'range {r}'} ({int(mask.sum() // 2)} links): "
-          f"cold {cold:.1f} s (including compilation), warm {warm:.1f} s; {res.n_iter} iterations, KKT residual "
+          f"cold {cold:.1f} s (including compilation), warm {warm:.1f} s; {_how(res)}, KKT residual "
           f"{res.kkt_residual:.1e}, converged = {res.converged}; max σ = {res.sigma.max():.10f}"
           + (f" (σ* = {ref:.10f}, gap {res.sigma.max() / ref - 1:.1e})" if r is None else
              f" (best uniform {ref:.10f}, {100 * (1 - res.sigma.max() / ref):.2f}% lower)"))

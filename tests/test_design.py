@@ -122,7 +122,7 @@ def test_more_masks_match_an_independent_optimiser(kind, n, seed):
 
 
 # ------------------------------------------------------------------------------ all pairs
-@pytest.mark.parametrize("n", [6, 10, 30])
+@pytest.mark.parametrize("n", [4, 5, 6, 8, 10, 30])
 def test_all_pairs_reach_the_hard_limit_to_1e8(n):
     start = np.asarray(rd.topologies.random_connected(n, p=0.4, seed=n))
     res = rd.optimize(start, P, beta0=2.2)

@@ -175,6 +175,11 @@ def test_convergence_defines_its_quantities_and_skips_the_exact_zero_gap():
     assert "J" not in "".join(labels)
 
 
+def test_an_empty_history_says_why_instead_of_drawing_empty_axes():
+    ax = plotting.plot_convergence(np.zeros((0, 4)), empty_note="certified without a solve")
+    assert not ax.get_lines() and [t.get_text() for t in ax.texts] == ["certified without a solve"]
+
+
 def test_sparse_graph_is_drawn_as_arcs_in_vehicle_order_with_beta():
     n = 6
     w = np.zeros((n, n))

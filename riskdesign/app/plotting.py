@@ -319,13 +319,16 @@ def plot_design_profiles(designs: dict, *, title=None):
 
 # --------------------------------------------------------------------------- optimizer and frontier
 
-def plot_convergence(history, *, ax=None, title="interior-point convergence"):
+def plot_convergence(history, *, ax=None, title="interior-point convergence",
+                     empty_note="no interior-point iterations"):
     r"""KKT residual, relative objective gap, barrier μ and step length per accepted step (log scale).
 
     ``history`` is :attr:`riskdesign.DesignResult.history`: rows of
     (scaled objective F, KKT residual E_0, barrier μ, step length α).  The
     gap :math:`|F_k - F_\mathrm{final}| / |F_\mathrm{final}|` is exactly 0 at
     the last step, which a log axis cannot show: that point is left out.
+    An empty history (a design certified without a solve) draws
+    ``empty_note`` instead of empty axes.
 
     Examples
     --------
@@ -350,6 +353,10 @@ def plot_convergence(history, *, ax=None, title="interior-point convergence"):
         ax.semilogy(it, positive(mu), ":", label=r"barrier parameter $\mu$")
         ax.semilogy(it, positive(step), "x", ms=4, color="0.4", label=r"step length $\alpha$")
         ax.legend(fontsize=7)
+    else:
+        ax.text(0.5, 0.5, empty_note, ha="center", va="center", wrap=True, transform=ax.transAxes)
+        ax.set_xticks([])
+        ax.set_yticks([])
     ax.set_xlabel("interior-point iteration $k$")
     ax.set_ylabel("dimensionless [–]")
     ax.set_title(title + " (F: the solver's scaled objective)", fontsize=9)

@@ -539,7 +539,8 @@ def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
     maximum is a smooth function) Newton's method with a difference gradient
     (step 1e-5: truncation and rounding errors both ~1e-11) and a difference
     Hessian (step 1e-3) goes on to ~1e-11; where it is not (a kink of the
-    maximum) the first step fails to lower the objective and x is kept.
+    maximum) the first step fails to lower the objective (beyond round-off)
+    and x is kept.
     Returns (x, evaluations).
     """
     x = np.asarray(x, dtype=np.float64)
@@ -559,7 +560,9 @@ def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
         trial = x + step
         f_trial = fun(np.concatenate([trial, [0.0]])[:2])
         count += 1
-        if not f_trial <= fx:
+        # within 1e-8 of the minimum a Newton step lowers f by ~1e-16 relative, below rounding: accept a change
+        # at round-off level (the solver does the same, solver._ROUNDOFF), or the last steps are never taken
+        if not f_trial <= fx + 4e-16 * abs(fx):
             break
         x, fx = trial, f_trial
         if np.max(np.abs(step)) < 1e-12:

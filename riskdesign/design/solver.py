@@ -668,7 +668,7 @@ def point_program(nlp: NLP):
     return jax.jit(point)
 
 
-def certify(nlp: NLP, z, lower, upper, params, *, active: float = 1e-8) -> Certificate:
+def certify(nlp: NLP, z, lower, upper, params, *, active: float = 1e-8, active_rows: float = 1e-6) -> Certificate:
     r"""The KKT error E_0 of the point ``z`` itself, with the multipliers that make it smallest.
 
     What :func:`solve` reports at its last iterate, for a point found some
@@ -682,11 +682,10 @@ def certify(nlp: NLP, z, lower, upper, params, *, active: float = 1e-8) -> Certi
         \min_{y, z_l, z_u \ge 0}\ \|\nabla F + J^T y - z_l + z_u\|^2
         + \|c \circ y\|^2 + \|(z - l)\circ z_l\|^2 + \|(u - z)\circ z_u\|^2
 
-    (the standard least-squares multiplier estimate of SQP codes, with
-    complementarity so that inactive rows get no weight); bound multipliers
-    are allowed only on bounds within ``active`` (relative) of ``z``.  The
-    point may lie on constraints (c = 0) but not beyond them (E_0 counts
-    max(c, 0)).
+    over the multipliers of the nearly active rows (:math:`c_i \ge` ``-active_rows``)
+    and bounds (within ``active``, relative, of ``z``); the others are 0 (the
+    standard least-squares multiplier estimate of SQP codes).  The point may
+    lie on constraints (c = 0) but not beyond them (E_0 counts max(c, 0)).
 
     Parameters
     ----------
@@ -695,6 +694,9 @@ def certify(nlp: NLP, z, lower, upper, params, *, active: float = 1e-8) -> Certi
     params : pytree
     active : float
         Relative distance below which a bound may carry a multiplier.
+    active_rows : float
+        Rows with ``c_i >= -active_rows`` may carry a multiplier (the
+        problem's rows are scaled to O(1)).
 
     Returns
     -------
@@ -725,22 +727,23 @@ def certify(nlp: NLP, z, lower, upper, params, *, active: float = 1e-8) -> Certi
     bounds = _Bounds(lower, upper, np.isfinite(lower), np.isfinite(upper))
     gl, gu = _gaps(z, bounds, np)
     reach = active * np.maximum(1.0, np.abs(z))
+    # only (nearly) active rows and bounds may carry a multiplier: with every row in the least-squares problem,
+    # inactive rows picked up parasitic multipliers (~1e-8 on the stability row at -0.3) that raised E_0 above tol
+    rows = np.flatnonzero(c >= -active_rows)
     on_l = np.flatnonzero(bounds.has_l & (gl <= reach))
     on_u = np.flatnonzero(bounds.has_u & (gu <= reach))
-    k_l, k_u = on_l.size, on_u.size
-    a = np.zeros((n + p + k_l + k_u, p + k_l + k_u))
-    a[:n, :p] = jac.T
-    a[on_l, p + np.arange(k_l)] = -1.0
-    a[on_u, p + k_l + np.arange(k_u)] = 1.0
-    a[n + np.arange(p), np.arange(p)] = -c
-    a[n + p + np.arange(k_l), p + np.arange(k_l)] = gl[on_l]
-    a[n + p + k_l + np.arange(k_u), p + k_l + np.arange(k_u)] = gu[on_u]
-    b = np.concatenate([-grad, np.zeros(p + k_l + k_u)])
+    k_c, k_l, k_u = rows.size, on_l.size, on_u.size
+    cols = k_c + k_l + k_u
+    a = np.zeros((n + cols, cols))
+    a[:n, :k_c] = jac[rows].T
+    a[on_l, k_c + np.arange(k_l)] = -1.0
+    a[on_u, k_c + k_l + np.arange(k_u)] = 1.0
+    a[n + np.arange(cols), np.arange(cols)] = np.concatenate([-c[rows], gl[on_l], gu[on_u]])
+    b = np.concatenate([-grad, np.zeros(cols)])
     # (scipy's nnls aborts the process on a matrix without columns)
-    sol = so.nnls(a, b, maxiter=50 * a.shape[1] + 100)[0] if a.shape[1] else np.zeros(0)
-    y = sol[:p]
-    zl, zu = np.zeros(n), np.zeros(n)
-    zl[on_l], zu[on_u] = sol[p:p + k_l], sol[p + k_l:]
+    sol = so.nnls(a, b, maxiter=50 * cols + 100)[0] if cols else np.zeros(0)
+    y, zl, zu = np.zeros(p), np.zeros(n), np.zeros(n)
+    y[rows], zl[on_l], zu[on_u] = sol[:k_c], sol[k_c:k_c + k_l], sol[k_c + k_l:]
     e0, stat, comp = _errors(_Point(z, f, c, grad, jac), y, zl, zu, bounds, 0.0, np)
     return Certificate(float(e0), float(stat), float(comp), y, zl, zu)
 

@@ -43,7 +43,11 @@ def run(config, out_dir, *, quiet=False, pool=None) -> dict:
     write_csv(out_dir / "history.csv", ["iteration", "objective_scaled", "kkt_residual", "barrier_mu", "step"],
               [(i, *row) for i, row in enumerate(result.history.tolist())])
     if config["output"]["figures"]:
-        plotting.save_figure(plotting.plot_convergence(result.history), out_dir / "convergence.png")
+        note = (f"no interior-point iterations: the {result.start} design was certified as a KKT point "
+                f"(E$_0$ = {result.kkt_residual:.1e}) without a solve" if result.converged else
+                f"no interior-point iterations: the returned {result.start} design comes from the two-variable "
+                f"uniform-gain search (E$_0$ = {result.kkt_residual:.1e})")
+        plotting.save_figure(plotting.plot_convergence(result.history, empty_note=note), out_dir / "convergence.png")
     summary = {"experiment": "optimize", **result.summary(),
                "max_sigma_start": float(before["sigma"].max()), "sparsity": result.sparsity}
     for name in ("collision", "detachment"):
