@@ -40,8 +40,8 @@ def pytest_unconfigure(config):
 
 
 #: resident memory above which the compiled code is dropped after a test file (the suite must stay under 3 GB:
-#: with the README's ``-n 2`` two pytest-xdist workers share that, so each keeps less)
-RELEASE_ABOVE_BYTES = 1.25e9 if os.environ.get("PYTEST_XDIST_WORKER") else 1.8e9
+#: with the README's ``-n 2`` two pytest-xdist workers share that, so each keeps less; measured 3.05 GB in all)
+RELEASE_ABOVE_BYTES = 1.0e9 if os.environ.get("PYTEST_XDIST_WORKER") else 1.8e9
 
 
 def _resident_bytes() -> float:
@@ -71,6 +71,17 @@ def _release_compiled_code_after_each_file():
 
         riskdesign.clear_caches()   # jax.clear_caches and riskdesign's ahead-of-time compiled programs
         gc.collect()
+        _return_freed_memory()
+
+
+def _return_freed_memory() -> None:
+    """Give freed heap pages back to the OS (glibc keeps them otherwise, and the resident size stays high)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: nothing to do
+        pass
 
 
 @pytest.fixture(autouse=True)
