@@ -454,14 +454,15 @@ def _scale_objective(prob: _Problem, lay: Layout, p: dict, z0) -> dict:
 
 
 # ------------------------------------------------------------------------------ guards
-def _uniform(prob: _Problem) -> _Run:
+def _uniform(prob: _Problem, modes: tuple | None = None) -> _Run:
     r"""The best design with one common weight r on every allowed link (and β): the guard and a start.
 
     A two-variable problem (one with β fixed) solved on the host: for each β
     the feasible r form an interval :math:`[r_{lo}, r_{hi}(\beta)]` (Ξ ≤ Ξ_max
     below, budgets, k bounds and the stability margin above), mapped onto the
     real line; Nelder–Mead (or Brent with β fixed) minimises the true
-    objective over it.  The design r A has the eigenvectors of the mask's
+    objective over it.  ``modes``: the mask's ``eigh`` (:func:`_mask_modes`) if
+    the caller has it.  The design r A has the eigenvectors of the mask's
     Laplacian A and the eigenvalues r λ(A), so one eigendecomposition serves
     the whole search and each evaluation is one compiled call
     (:func:`_uniform_objective`); the value returned is re-evaluated like the
@@ -469,7 +470,7 @@ def _uniform(prob: _Problem) -> _Run:
     """
     unit = prob.mask.astype(np.float64)
     c = prob.constraints
-    lam_unit, q_unit = np.linalg.eigh(unchecked_laplacian(unit))
+    lam_unit, q_unit = modes if modes is not None else _mask_modes(prob)
     lam_max = float(lam_unit[-1])
     degree = unit.sum(axis=1)
     r_lo = max(_xi(unit) / c.xi_max if c.xi_max is not None else 0.0, c.k_min)
@@ -519,14 +520,20 @@ def _uniform(prob: _Problem) -> _Run:
                                  options={"xatol": 1e-10, "maxiter": 500})
         x = np.array([res.x, 0.0])
     nit, nfev = int(res.nit), int(res.nfev)
-    x, polish_evaluations = _newton_polish(objective, x if prob.free_beta else x[:1])
-    x = np.concatenate([x, [0.0]])[:2]
+    free = 2 if prob.free_beta else 1   # with β fixed only the gain coordinate moves
+    x_free, polish_evaluations = _newton_polish(lambda v: objective(np.concatenate([v, [0.0]])[:2]), x[:free])
+    x = np.concatenate([x_free, [0.0]])[:2]
     nfev += polish_evaluations
     r, beta = design(x)
     # the reported value through the same evaluation as the solver's designs (the guard compares the two)
     value = _true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
     return _Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
                 evaluations=nfev, history=np.zeros((0, 4)), multipliers=None)
+
+
+def _mask_modes(prob: _Problem) -> tuple:
+    """``eigh`` of the mask's Laplacian (unit weights): the modes of every uniform design."""
+    return np.linalg.eigh(unchecked_laplacian(prob.mask.astype(np.float64)))
 
 
 def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
@@ -545,11 +552,11 @@ def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
     """
     x = np.asarray(x, dtype=np.float64)
     count = 1
-    fx = fun(np.concatenate([x, [0.0]])[:2])
+    fx = fun(x)
     if not math.isfinite(fx):
         return x, count
     for _ in range(steps):
-        grad, hess, used = _differences(lambda v: fun(np.concatenate([v, [0.0]])[:2]), x, fx)
+        grad, hess, used = _differences(fun, x, fx)
         count += used
         try:
             if np.any(np.linalg.eigvalsh(hess) <= 0):
@@ -558,7 +565,7 @@ def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
         except np.linalg.LinAlgError:
             break
         trial = x + step
-        f_trial = fun(np.concatenate([trial, [0.0]])[:2])
+        f_trial = fun(trial)
         count += 1
         # within 1e-8 of the minimum a Newton step lowers f by ~1e-16 relative, below rounding: accept a change
         # at round-off level (the solver does the same, solver._ROUNDOFF), or the last steps are never taken
@@ -868,15 +875,15 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
     nlp, z0, lower, upper, p, _, solver_options = _build(prob, w_given, beta_given, False, scaled=False)
     # on a symmetric mask the uniform design may be the optimum: find it and try to certify it first (and
     # compile the solver only if that fails); elsewhere compile in the background while it is found on the host
-    symmetric = opts.uniform_guard and opts.n_starts == 1 and _gaps_tie(*np.linalg.eigh(
-        unchecked_laplacian(prob.mask.astype(np.float64))))
+    modes = _mask_modes(prob) if opts.uniform_guard else None
+    symmetric = modes is not None and opts.n_starts == 1 and _gaps_tie(*modes)
     if symmetric:
         # compile σ (the uniform design's true value) and the certificate's program while Nelder–Mead runs
         in_background(lambda: _sigmas(prob, w_given, beta_given))
         in_background(lambda: point_program(nlp)(z0, p))
     else:
         prepare(nlp, z0, lower, upper, p, solver_options)
-    uniform = _uniform(prob) if opts.uniform_guard else None
+    uniform = _uniform(prob, modes) if opts.uniform_guard else None
     if symmetric:
         uniform = _certified(prob, uniform)
         if uniform.status == "converged":
