@@ -245,6 +245,27 @@ def test_local_workers_are_pinned_to_one_cpu_each(pool):
         assert len(set(placed.values())) == 2
 
 
+def _worker_settings(_):
+    import os
+
+    import dask
+
+    return (os.environ.get("MALLOC_TRIM_THRESHOLD_"), dask.config.get("distributed.worker.profile.enabled"),
+            dask.config.get("distributed.admin.tick.interval"),
+            dask.config.get("distributed.admin.system-monitor.interval"),
+            dask.config.get("distributed.worker.memory.monitor-interval"))
+
+
+def test_local_workers_leave_the_gil_and_malloc_to_the_unit(pool):
+    # measured on bench_scale's study: 0.65 s per unit with Dask's defaults, 0.54 s with these (= in-process)
+    settings = {o.result for o in pool.map(_worker_settings, range(4))}
+    assert settings == {(None, False, "1s", "5s", "1s")}
+    # only the workers of this pool: the client's configuration is Dask's own
+    import dask
+
+    assert dask.config.get("distributed.worker.profile.enabled") is True
+
+
 def test_killed_worker_task_is_retried(pool, tmp_path):
     marker = str(tmp_path / "died")
     units = [rf.Unit(f"u{i}", f"k{i}", (marker, i)) for i in range(6)]
@@ -388,3 +409,21 @@ def test_a_script_without_a_main_guard_gets_a_clear_error(tmp_path):
     assert out.returncode != 0
     assert "--workers: cannot start 1 local worker processes" in out.stderr
     assert "if __name__ == '__main__'" in out.stderr
+
+
+def test_a_failing_unit_is_named_once_without_a_worker_traceback(tmp_path):
+    # the client names the failed unit; the worker's "Compute Failed" log (a traceback on the user's
+    # terminal, printed after the run's summary) would only repeat it
+    script = tmp_path / "failing.py"
+    script.write_text("from riskdesign.app.execution import Execution, Pool\n"
+                      "def fail_on_three(x):\n"
+                      "    if x == 3:\n"
+                      "        raise ValueError('three is not allowed')\n"
+                      "    return x\n"
+                      "if __name__ == '__main__':\n"
+                      "    with Pool(Execution(workers=1)) as pool:\n"
+                      "        print(sorted((o.index, o.error) for o in pool.map(fail_on_three, [1, 3])))\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[(0, None), (1, 'ValueError: three is not allowed')]"
+    assert "Compute Failed" not in out.stderr and "Traceback" not in out.stderr

@@ -221,14 +221,61 @@ def _pin_local_worker(cpus: tuple) -> None:
     os.sched_setaffinity(0, {cpus[number % len(cpus)]})
 
 
+class _UnitFailed(NamedTuple):
+    """A unit's exception as a worker's result: its one-line description."""
+
+    line: str
+
+
 def _on_worker(function: Callable, argument, cache: str | None, cpus: tuple = ()):
-    """What a worker runs: its CPU (local workers), the client's compilation cache and float64, then the unit."""
+    """What a worker runs: its CPU (local workers), the client's compilation cache and float64, then the unit.
+
+    A unit's exception comes back as a :class:`_UnitFailed` result, not as a
+    failed Dask task: the client names the unit's key, and the worker's own
+    "Compute Failed" log with its traceback (printed to the user's terminal by
+    local workers, after the run's summary) would only repeat it.  A worker
+    that dies is still a failed task, retried by Dask.
+    """
     from .._config import ensure_float64
 
     _pin_local_worker(cpus)
     enable_compilation_cache(cache or "")
     ensure_float64()
-    return function(argument)
+    try:
+        return function(argument)
+    except Exception as exc:  # noqa: BLE001 - any unit error is reported by key, the others go on
+        return _UnitFailed(_error_line(exc))
+
+
+#: Dask settings for the local workers this pool starts (``--workers N``), each measured on a 40-point study
+#: (benchmarks/bench_scale.py; median seconds per unit, in-process on one pinned core: 0.54 s):
+_LOCAL_WORKER_CONFIG = {
+    # Dask's default MALLOC_TRIM_THRESHOLD_=65536 also switches off glibc's dynamic mmap threshold, so
+    # every array above 128 KiB is a fresh mmap with its page faults (system time 1.4 -> 3.2 s in one
+    # process): 0.65 -> 0.64 s.  The units give their memory back when they end (futures are released).
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    # the statistical profiler walks every thread's stack each 10 ms, taking the GIL from the unit:
+    # 0.64 -> 0.59 s
+    "distributed.worker.profile.enabled": False,
+    # event-loop ticks (20 ms), system and memory monitors (0.5 s, 0.1 s) each take the GIL too: 0.59 -> 0.54 s
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+@contextlib.contextmanager
+def _local_worker_config() -> Iterator[None]:
+    """Dask's configuration while local workers are spawned: :data:`_LOCAL_WORKER_CONFIG`.
+
+    The nannies copy the configuration when they are created and hand it to
+    their worker processes, so the settings reach only the workers of this
+    pool (and its scheduler), not the user's other Dask work.
+    """
+    import dask
+
+    with dask.config.set(_LOCAL_WORKER_CONFIG):
+        yield
 
 
 def _connect(client_class, address: str):
@@ -400,7 +447,7 @@ class Pool:
             # one thread per worker: the units are single-threaded NumPy/XLA programs, and threads of one
             # worker would share its GIL; dashboard off (no port to allocate), quiet logs
             try:
-                with _workers_ignore_sigint():
+                with _workers_ignore_sigint(), _local_worker_config():
                     self._cluster = LocalCluster(n_workers=self.execution.workers, threads_per_worker=1,
                                                  processes=True, dashboard_address=None, silence_logs=logging.ERROR,
                                                  scheduler_kwargs={"dashboard_address": ":0"})  # any HTTP port
@@ -439,10 +486,12 @@ class Pool:
         try:
             for future in as_completed(list(futures), loop=client.loop):
                 index = futures.pop(future)
-                if future.status == "error":
+                if future.status == "error":  # the task itself failed (e.g. its worker died too often)
                     outcome = Outcome(index, None, _error_line(future.exception()))
+                elif isinstance(result := future.result(), _UnitFailed):
+                    outcome = Outcome(index, None, result.line)
                 else:
-                    outcome = Outcome(index, future.result(), None)
+                    outcome = Outcome(index, result, None)
                 future.release()  # the result is the caller's now: free the worker's memory
                 yield outcome
         finally:
