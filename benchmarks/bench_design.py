@@ -176,26 +176,33 @@ def large(n, r):
 
 
 _COLD = """
-import time
+import sys, time
 start = time.perf_counter()
 import numpy as np, riskdesign as rd
 imported = time.perf_counter()
 n = 10
-res = rd.optimize(0.5 * (np.ones((n, n)) - np.eye(n)), rd.Platoon(g=1.5, tau=0.1, d=0.5), beta0=2.0)
+mask = (np.ones((n, n)) - np.eye(n)) if sys.argv[1] == "all" else np.asarray(rd.topologies.communication_range(n, 2), float)
+res = rd.optimize(0.5 * mask, rd.Platoon(g=1.5, tau=0.1, d=0.5), beta0=2.0, allowed=mask)
 done = time.perf_counter()
 print(imported - start, done - imported, res.converged)
 """
 
 
 def cold_start():
-    """A fresh process without a compilation cache: import riskdesign, then one optimize at n = 10 (all pairs)."""
+    """Fresh processes without a compilation cache: import riskdesign, then one optimize at n = 10.
+
+    Two masks: all pairs (the uniform design is certified: σ and the
+    certificate's program are compiled, not the solver) and range 2 (the
+    solver is compiled and runs).
+    """
     env = {**os.environ, "JAX_ENABLE_COMPILATION_CACHE": "false", "RISKDESIGN_JAX_CACHE": "0"}
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
-    out = subprocess.run([sys.executable, "-c", _COLD], capture_output=True, text=True, env=env, check=True)
-    imported, solved, converged = out.stdout.split()
-    print(f"\ncold optimize at n = 10, all pairs, in a fresh process (no compilation cache): "
-          f"{float(imported) + float(solved):.2f} s = import {float(imported):.2f} s + optimize "
-          f"{float(solved):.2f} s (compilation and solve), converged = {converged}")
+    for mask, name in (("all", "all pairs"), ("range", "range 2")):
+        out = subprocess.run([sys.executable, "-c", _COLD, mask], capture_output=True, text=True, env=env, check=True)
+        imported, solved, converged = out.stdout.split()
+        print(f"cold optimize at n = 10, {name}, in a fresh process (no compilation cache): optimize "
+              f"{float(solved):.2f} s (compilation and solve; goal 3 s) + import {float(imported):.2f} s = "
+              f"{float(imported) + float(solved):.2f} s, converged = {converged}")
 
 
 def main(argv=None):

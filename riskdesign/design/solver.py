@@ -58,6 +58,8 @@ programs — and derivatives are computed only at accepted points.
 from __future__ import annotations
 
 import functools
+import threading
+from concurrent.futures import Future
 from typing import Callable, NamedTuple
 
 import jax
@@ -473,7 +475,7 @@ def clear_compiled() -> None:
     _QUICK_PROGRAMS.clear()
     _cached_programs.cache_clear()
     _phase_one_nlp.cache_clear()
-    point_program.cache_clear()
+    _point_jit.cache_clear()
 
 
 def _pool():
@@ -504,6 +506,8 @@ def _signature(tree) -> tuple:
 _QUICK = {"xla_backend_optimization_level": 0}
 #: up to this many variables the Newton system (``direction``) is also compiled with ``_QUICK``
 _QUICK_DIRECTION_VARIABLES = 500
+#: up to this many variables ``accept`` (Jacobians, exact Hessian) is also compiled with ``_QUICK``
+_QUICK_ACCEPT_VARIABLES = 32
 
 
 def _quick_compile(n_vars: int) -> dict:
@@ -514,30 +518,51 @@ def _quick_compile(n_vars: int) -> dict:
     Newton systems) ``direction`` compile in about half the time and run as
     fast (their work is LAPACK calls, small dots and one elementwise kernel);
     ``accept`` (the Jacobians and the exact Hessian) runs up to 3x slower
-    unoptimised, so it keeps XLA's default.
+    unoptimised, so it keeps XLA's default except on the smallest problems
+    (at most ``_QUICK_ACCEPT_VARIABLES``), where its run time is negligible
+    next to its compilation: n = 10 range 2 (19 variables) cold 4.18 -> 3.53 s,
+    warm 0.103 -> 0.107 s; at n = 20 range 2 (39 variables) warm solves would
+    be 25 % slower (0.119 -> 0.149 s), which frontier chains and multistarts
+    pay on every point (measured side by side, one process each, load 3.9).
     """
     quick = {"init": _QUICK, "trial": _QUICK}
     if n_vars <= _QUICK_DIRECTION_VARIABLES:
         quick["direction"] = _QUICK
+    if n_vars <= _QUICK_ACCEPT_VARIABLES:
+        quick["accept"] = _QUICK
     return quick
 
 
 _QUICK_PROGRAMS: dict = {}
+_QUICK_LOCK = threading.Lock()
 
 
 def quick_compiled(function: Callable, args: tuple, static: dict | None = None):
     """The jitted ``function`` compiled for ``args`` (and its ``static`` keywords) with ``_QUICK``, cached.
 
-    For small host-driven programs called many times from Python (the
-    uniform-gain search) whose run time does not depend on LLVM's
-    optimisations; call the result with ``args`` only.  Dropped by
-    :func:`clear_compiled`.
+    For host-driven programs whose run time does not depend on LLVM's
+    optimisations: small programs called many times from Python (the
+    uniform-gain search) and programs called once or twice (the certificate's
+    point).  Call the result with ``args`` only.  Thread-safe: a caller that
+    asks while another thread compiles the same program waits for it instead
+    of compiling it again.  Dropped by :func:`clear_compiled`.
     """
     static = static or {}
     key = (function, tuple(sorted(static.items())), _signature(args))
-    if key not in _QUICK_PROGRAMS:
-        _QUICK_PROGRAMS[key] = function.lower(*args, **static).compile(compiler_options=_QUICK)
-    return _QUICK_PROGRAMS[key]
+    with _QUICK_LOCK:
+        entry = _QUICK_PROGRAMS.get(key)
+        owner = entry is None
+        if owner:
+            entry = _QUICK_PROGRAMS[key] = Future()
+    if owner:
+        try:
+            entry.set_result(function.lower(*args, **static).compile(compiler_options=_QUICK))
+        except BaseException as exc:
+            with _QUICK_LOCK:
+                _QUICK_PROGRAMS.pop(key, None)   # a later call tries again
+            entry.set_exception(exc)
+            raise
+    return entry.result()
 
 
 def _key(nlp: NLP, options: SolverOptions, z0, lower, upper, params):
@@ -657,15 +682,24 @@ class Certificate(NamedTuple):
 
 
 @functools.lru_cache(maxsize=32)
-def point_program(nlp: NLP):
-    """The jitted ``z, params -> (F, c, ok, ∇F, J)`` of ``nlp`` (one per NLP; used by :func:`certify`)."""
-
+def _point_jit(nlp: NLP):
     def point(z, params):
         f, c, ok, cache = nlp.values(z, params)
         grad, jac, _ = nlp.derivatives(z, params, cache)
         return f, c, ok, grad, jac
 
     return jax.jit(point)
+
+
+def point_program(nlp: NLP) -> Callable:
+    """The compiled ``z, params -> (F, c, ok, ∇F, J)`` of ``nlp`` (used by :func:`certify`).
+
+    Compiled with ``_QUICK``: it runs once or twice per design, and LLVM's
+    optimisations were most of a cold certificate's time (n = 10 all pairs:
+    1.16 s of XLA compilation with them; see :func:`quick_compiled`).
+    """
+    program = _point_jit(nlp)
+    return lambda z, params: quick_compiled(program, (z, params))(z, params)
 
 
 def certify(nlp: NLP, z, lower, upper, params, *, active: float = 1e-8, active_rows: float = 1e-6) -> Certificate:
