@@ -521,3 +521,42 @@ def test_a_random_start_never_ends_outside_s(seed):
     assert np.all(np.isfinite(res.sigma)) and res.min_margin >= 1e-3
     assert res.sigma.max() <= res.uniform_objective * (1 + 1e-12)
 
+
+
+# --------------------------------------------------------------- certificate of unconverged solves
+def test_an_unfinished_solve_is_certified_before_it_is_flagged_and_a_poor_point_stays_flagged():
+    # an unconverged solve's final point gets the least-squares certificate (optimizer._solve_from); far from
+    # the optimum (one iteration) it must fail it: the flag and the warning stay
+    n = 6
+    mask = np.asarray(rd.topologies.communication_range(n, 1), dtype=float)
+    p = rd.Platoon(g=1.5, tau=0.1, d=0.5)
+    with pytest.warns(rd.RiskDesignWarning, match="not converged .* raise options.max_iter"):
+        early = rd.optimize(0.5 * mask, p, beta0=2.0, allowed=mask,
+                            options=rd.DesignOptions(max_iter=1, uniform_guard=False))
+    assert not early.converged and early.stop_reason == "max_iter" and early.kkt_residual > 1e-3
+
+
+def test_one_common_gain_frontier_converges_to_an_independent_optimum():
+    # one common gain r on a range-2 mask: a 2-variable problem (r, β), solved independently by Nelder-Mead
+    # on the true objective max collision risk + μ Ξ (rd.sigma, rd.collision_risk, rd.effective_resistance)
+    n, tau = 12, 0.1
+    mask = np.asarray(rd.topologies.communication_range(n, 2), dtype=float)
+    p, col = rd.Platoon(g=1.5, tau=tau, d=0.5), rd.Collision(c=1.5, eps=0.05)
+    cons = rd.DesignConstraints(parametrization="scale")
+    fr = rd.frontier(0.5 * mask, p, beta0=2.0, sweep="mu", values=[0.0005, 0.005], objective="max_collision",
+                     allowed=mask, collision=col, constraints=cons)
+    for mu, design in zip([0.0005, 0.005], fr.designs):
+        assert design.converged and design.n_iter < 40
+
+        def true_objective(x):
+            w, beta = np.exp(x[0]) * mask, np.exp(x[1])
+            sig = rd.sigma(w, g=1.5, tau=tau, beta=beta)
+            risk = np.max(np.asarray(rd.collision_risk(sig, d=0.5, c=1.5, eps=0.05)))
+            return risk + mu * float(rd.effective_resistance(w)) if np.isfinite(risk) else 1e300
+
+        r0 = design.weights[mask > 0].mean()
+        import scipy.optimize as so
+
+        ref = so.minimize(true_objective, [np.log(r0) + 0.05, np.log(design.beta) - 0.05], method="Nelder-Mead",
+                          options={"xatol": 1e-10, "fatol": 1e-13, "maxiter": 4000})
+        assert design.objective == pytest.approx(ref.fun, rel=1e-7)

@@ -141,3 +141,21 @@ def test_clear_caches_forgets_the_compiled_programs_and_changes_no_result():
     assert not solver._COMPILED and not solver._PENDING
     again = solve(*args)
     np.testing.assert_array_equal(np.asarray(again.z), np.asarray(first.z))
+
+
+# ------------------------------------------------------------------------------------------- stalls
+def test_tiny_steps_without_progress_are_a_stall():
+    import collections
+
+    from riskdesign.design.solver import _STALL_ITERATIONS, _stalled
+
+    def window(e0s, steps):
+        return collections.deque(zip(e0s, steps), maxlen=_STALL_ITERATIONS + 1)
+
+    k = _STALL_ITERATIONS
+    frozen = window([2.76e-8] * (k + 1), [1.0] + [5e-7] * k)   # what the frontier at n = 60 did for 480 steps
+    assert _stalled(frozen)
+    assert not _stalled(window([2.76e-8] * k, [1.0] + [5e-7] * (k - 1)))            # not yet K steps
+    assert not _stalled(window([2.76e-8] * (k + 1), [1.0] + [5e-7] * (k - 1) + [0.5]))  # one real step
+    assert not _stalled(window([1e-6] + [5e-7] * k, [1.0] + [5e-7] * k))             # short steps, E_0 halves
+    assert "stalled" in STATUS.values()

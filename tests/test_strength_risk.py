@@ -10,14 +10,18 @@ from __future__ import annotations
 
 import math
 
+import jax
 import numpy as np
 import pytest
+import scipy.integrate
 import scipy.optimize
 import scipy.special
 import scipy.stats
 
 import riskdesign as rd
 from riskdesign.risk.limits import tradeoff_bound
+from riskdesign.errors import InvalidArgumentError
+from riskdesign.risk.limits import f_min, inevitability_threshold, optimal_design, xi_infimum, xi_lower_bound
 
 #: min over S of f and its argmin (tests/test_limits.py recomputes it by Nelder-Mead on scipy quadrature)
 F_MIN, S1_MIN, S2_MIN = 25.458860376, 1.1112778, 0.2178378
@@ -249,3 +253,97 @@ def test_theorem7_bound_is_infinite_when_the_ratio_is_exactly_one():
     else:  # pragma: no cover - only if the rounding of x* changes: redo the bisection, never skip
         raise AssertionError("no g near g0 gives x* = 1.0 exactly: find g0 again by bisection on g")
     assert (b.value, b.value_upper, b.tail_low, b.tail_high, b.alphas) == (math.inf, math.inf, math.inf, math.inf, ())
+
+
+# ----------------------------------------------------------------- hard limits (Lemma 2, Theorems 5 and 6)
+
+
+def _grad_f_by_quadrature(s1, s2, periods=100):
+    """(df/ds1, df/ds2) from eq: functionf differentiated under the integral, by scipy quad.
+
+    f = int_R dr / D with D = a^2 + r^2 b^2, a = s1 s2 - r^2 cos r, b = s1 - r sin r, so
+    df/ds = -2 int_0^inf dD/ds / D^2 dr (even integrand).  Eight subintervals in the first period (the
+    peak), then one per period of the oscillation; the integrands are O(r^-5) and their tail past
+    2 pi * 100 is below 1e-14.  Agrees with jax.grad of the exact-Lyapunov f to ~6e-14.
+    """
+    def denominator(r):
+        a = s1 * s2 - r * r * math.cos(r)
+        b = s1 - r * math.sin(r)
+        return a, b, a * a + r * r * b * b
+
+    def d_s1(r):
+        a, b, big_d = denominator(r)
+        return -(2 * s2 * a + 2 * r * r * b) / big_d**2
+
+    def d_s2(r):
+        a, _, big_d = denominator(r)
+        return -2 * s1 * a / big_d**2
+
+    edges = np.r_[np.linspace(0, 2 * math.pi, 9)[:-1], 2 * math.pi * np.arange(1, periods + 1)]
+    return [2 * sum(scipy.integrate.quad(g, lo, hi, epsabs=1e-15, epsrel=1e-13, limit=200)[0]
+                    for lo, hi in zip(edges[:-1], edges[1:])) for g in (d_s1, d_s2)]
+
+
+def test_hard_limit_f_min_argmin_is_stationary_to_1e_12_by_quadrature():
+    # documented: Newton until max|grad_(u,v) log f| < 1e-12 (reached 5e-16), so |grad_s f| ~ 1e-14 at the
+    # returned argmin (the quadrature here agrees to ~1e-13).  A Newton step of the wrong length stops one
+    # step later at |grad_(u,v)| ~ 9e-13, i.e. |grad_s f| ~ 1e-10; the bare BFGS point has 4e-10.
+    value, s1, s2 = f_min()
+    assert value == pytest.approx(F_MIN, abs=1e-9) and (s1, s2) == pytest.approx((S1_MIN, S2_MIN), abs=1e-7)
+    grad = _grad_f_by_quadrature(s1, s2)
+    assert max(abs(g) for g in grad) < 1e-12, grad
+
+
+@pytest.mark.parametrize("d, eps", [(2.5, 0.2), (1.0, 0.3), (0.4, 0.45)])
+def test_inevitability_threshold_closed_form_where_kappa_is_below_one(d, eps):
+    # d/(K kappa), K = sqrt(2 f_min/pi), for 0 < kappa < 1 (the docs' eps = 0.05 has kappa = 1.16)
+    kap = _kappa(eps)
+    assert 0 < kap < 1
+    expected = d / (math.sqrt(2 * F_MIN / math.pi) * kap)
+    assert float(inevitability_threshold(d, eps)) == pytest.approx(expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("eps", [0.5, 0.7])
+def test_inevitability_threshold_is_infinite_and_flat_in_d_where_kappa_is_not_positive(eps):
+    # kappa <= 0 (kappa(0.5) = 0 exactly): +inf for every d, so d/dd is 0 -- not inf (d/(K * 0)) nor
+    # NaN (0 * inf from a zero substitute for kappa in the masked branch)
+    assert float(inevitability_threshold(1.7, eps)) == math.inf
+    assert float(jax.grad(inevitability_threshold)(1.7, eps)) == 0.0
+
+
+def test_inevitability_threshold_traced_nan_eps_gives_nan():
+    # documented: a traced NaN gives NaN, not inf (kappa(NaN) > 0 is False)
+    assert math.isnan(float(jax.jit(inevitability_threshold)(1.0, math.nan)))
+    assert math.isnan(float(jax.jit(inevitability_threshold)(math.nan, 0.05)))
+
+
+def test_optimal_design_two_vehicles():
+    # n = 2 is accepted: one edge k = s1/(2 tau), beta = s2/tau at the argmin of f
+    tau = 0.25
+    design = optimal_design(2, tau)
+    assert design.k == pytest.approx(S1_MIN / (2 * tau), rel=1e-7)
+    assert design.beta == pytest.approx(S2_MIN / tau, rel=1e-6)
+    np.testing.assert_allclose(np.asarray(design.weights), [[0.0, design.k], [design.k, 0.0]], rtol=1e-15)
+
+
+def test_xi_lower_bound_two_vehicles():
+    # n(n-1) tau / vartheta(beta tau) at n = 2, vartheta by root-finding on the boundary of S
+    tau, beta = 0.3, 1.0
+    assert float(xi_lower_bound(2, tau, beta)) == pytest.approx(2 * tau / _vartheta(beta * tau), rel=1e-12)
+
+
+@pytest.mark.parametrize("beta", [1 / 0.3, 5.0])
+def test_xi_lower_bound_is_infinite_and_flat_where_no_graph_is_stable(beta):
+    # beta tau >= 1: vartheta = 0 and the bound is +inf for every tau, beta nearby, so both derivatives are
+    # 0 (not NaN: the masked branch must not divide by vartheta = 0)
+    tau = 0.3
+    assert float(xi_lower_bound(4, tau, beta)) == math.inf
+    assert float(jax.grad(lambda t: xi_lower_bound(4, t, beta))(tau)) == 0.0
+    assert float(jax.grad(lambda b: xi_lower_bound(4, tau, b))(beta)) == 0.0
+
+
+def test_xi_infimum_two_vehicles_and_n_below_two():
+    # 2 n (n-1) tau / pi = 4 tau / pi at n = 2; n = 1 has no effective resistance
+    assert float(xi_infimum(2, 0.3)) == pytest.approx(4 * 0.3 / math.pi, rel=1e-15)
+    with pytest.raises(InvalidArgumentError, match="n: expected an integer >= 2"):
+        xi_infimum(1, 0.3)

@@ -68,6 +68,8 @@ __all__ = ["optimize", "design_objective"]
 #: with compilation; range 3: 500 unconverged in 28 s against 28 in 9.1 s; n = 300 range 3 (9.6e10 flops,
 #: ~4 s per Hessian): BFGS 500 unconverged (1.8e-5), exact converged in 69 iterations, 300 s, 1.2 GB
 _EXACT_HESSIAN_FLOPS = 1e11
+#: the same for one common gain (2-3 variables, where BFGS is cheap): ~0.3 s per Hessian at most
+_SCALE_EXACT_HESSIAN_FLOPS = 1e9
 _SAFE_EPS = 0.25  # stand-in ε of an unused risk term (keeps the unused branch finite)
 
 
@@ -201,9 +203,9 @@ class _Problem:
                       vehicle_budget=c.vehicle_budget is not None, total_budget=c.total_budget is not None,
                       exact_hessian=exact, velocity="rate" in self.objective.quantities)
 
-    def exact_affordable(self) -> bool:
+    def exact_affordable(self, limit: float = _EXACT_HESSIAN_FLOPS) -> bool:
         n, m = self.n, self.rows.size
-        return n * (m * n * n + m * m * n) <= _EXACT_HESSIAN_FLOPS
+        return n * (m * n * n + m * m * n) <= limit
 
     def budget_vector(self) -> np.ndarray:
         b = self.constraints.vehicle_budget
@@ -344,9 +346,16 @@ def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale
     _, _, value = _true_values(prob, w, beta)
     iters = int(res.iterations)
     n_rows = (prob.n - 1) * len(lay.max_terms)
-    return _Run(w=w, beta=beta, value=value, kkt=float(res.kkt), status=STATUS[int(res.status)],
-                iterations=iters, evaluations=int(res.evaluations), history=np.asarray(res.history)[: iters + 1],
-                multipliers=np.asarray(res.y)[:n_rows] if n_rows else None)
+    kkt, status, y = float(res.kkt), STATUS[int(res.status)], np.asarray(res.y)
+    if status in ("max_iter", "stalled", "line_search") and math.isfinite(value):
+        # the solver's multipliers lag behind a point that stopped moving; the point itself may be optimal:
+        # its KKT error with the best multipliers (least squares on the active rows) decides
+        cert = certify(nlp, res.z, lower, upper, p)
+        if cert.kkt <= prob.options.tol:
+            kkt, status, y = float(cert.kkt), "converged", cert.y
+    return _Run(w=w, beta=beta, value=value, kkt=kkt, status=status, iterations=iters,
+                evaluations=int(res.evaluations), history=np.asarray(res.history)[: iters + 1],
+                multipliers=y[:n_rows] if n_rows else None)
 
 
 def _feasible(prob: _Problem, w: np.ndarray, beta: float, *, scale: bool):
@@ -396,7 +405,10 @@ def _hessian_kind(prob: _Problem, scale: bool) -> str:
     """Exact Hessian where one costs at most ~1e11 flops, dense BFGS up to ``dense_limit`` variables, else L-BFGS."""
     kind = prob.options.hessian
     if scale:
-        return "dense"   # two or three variables
+        # two or three variables, but the exact Hessian is formed on the links and projected: worth it
+        # where cheap.  Dense BFGS stalled on warm-started frontier points (n = 60 range 2: 480 steps of
+        # 5e-7 at E_0 = 2.8e-8 until max_iter, 12 s a point); exact, 8-9 iterations, 0.3 s a point
+        return "exact" if prob.exact_affordable(_SCALE_EXACT_HESSIAN_FLOPS) else "dense"
     if kind != "auto":
         return kind
     if prob.exact_affordable():
@@ -705,6 +717,8 @@ def _warn_unconverged(run: _Run, options: DesignOptions) -> None:
     advice = {
         "max_iter": f"raise options.max_iter (now {options.max_iter})",
         "line_search": "the line search stalled: try more starts (options.n_starts) or a looser options.tol",
+        "stalled": ("the iterates stopped moving (25 steps shorter than 1e-5 without progress): try "
+                    "options.hessian='exact', more starts (options.n_starts) or a looser options.tol"),
         "non_finite": "the model returned a non-finite value: check the weights and parameters",
         "infeasible_start": "no strictly feasible start was found: relax xi_max or the budgets",
     }.get(run.status, "see the solver history in result.history")

@@ -93,8 +93,12 @@ class DesignResult:
     converged : bool
         ``kkt_residual <= options.tol``.
     stop_reason : str
-        ``"converged"``, ``"max_iter"``, ``"line_search"``, ``"non_finite"``,
-        ``"infeasible_start"``, or ``"uniform"`` (the best uniform-gain design was better).
+        ``"converged"``, ``"max_iter"``, ``"line_search"``, ``"stalled"`` (25
+        accepted steps shorter than 1e-5 without reducing the KKT residual),
+        ``"non_finite"``, ``"infeasible_start"``, or ``"uniform"`` (the best
+        uniform-gain design was better).  An unconverged solve's final point
+        is certified (its KKT residual with least-squares multipliers): if that
+        is below ``options.tol`` the design is ``"converged"``.
     n_iter, n_evaluations : int
         Interior-point iterations and trial evaluations of the returned design's solve.
     wall_time : float

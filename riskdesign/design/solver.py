@@ -57,6 +57,7 @@ programs — and derivatives are computed only at accepted points.
 
 from __future__ import annotations
 
+import collections
 import functools
 import threading
 from concurrent.futures import Future
@@ -71,7 +72,7 @@ __all__ = ["NLP", "SolverOptions", "SolverResult", "Certificate", "solve", "cert
 
 #: status codes of :class:`SolverResult`
 STATUS = {0: "running", 1: "converged", 2: "max_iter", 3: "line_search", 4: "non_finite", 5: "infeasible_start",
-          6: "target"}
+          6: "target", 7: "stalled"}
 
 _S_MAX = 100.0
 _KAPPA_EPS = 10.0
@@ -81,6 +82,12 @@ _ARMIJO = 1e-4
 # current one is accepted (IPOPT does the same: Wächter & Biegler 2006, sec. 3.9), else backtracking never ends
 _ROUNDOFF = 1e-14
 _BACKTRACKS = 30
+# stalled: this many accepted steps in a row, each shorter than _STALL_STEP, and E_0 down by less than
+# _STALL_GAIN over them.  Seen at the barrier floor (warm-started frontier points, n = 60 range 2, one
+# common gain): 480 steps of 5e-7 each, E_0 fixed at 2.76e-8 > tol until max_iter (12 s per point).
+_STALL_ITERATIONS = 25
+_STALL_STEP = 1e-5
+_STALL_GAIN = 0.01
 _KAPPA_SIGMA = 1e10
 _BOUNDARY = 0.01   # a trial point keeps c_i <= 0.01 c_i(z): at most 99 % of the way to a constraint
 
@@ -639,12 +646,17 @@ def solve(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverOpt
     z0, lower, upper = (jnp.asarray(x, dtype=jnp.float64) for x in (z0, lower, upper))
     progs = _compiled(nlp, options, z0, lower, upper, params)
     st, bounds = progs.init(z0, lower, upper, params)
+    recent = collections.deque(maxlen=_STALL_ITERATIONS + 1)   # (E_0, step) of the last accepted steps
     while True:
         good, z, f, c, cache = progs.trial(st, bounds, params)
         if bool(good):
             st, finite = progs.accept(st, z, f, c, cache, bounds, params)
             if bool(finite):
                 if int(st.status) != 0:
+                    break
+                recent.append((float(st.errors[0]), float(st.alpha)))
+                if _stalled(recent):
+                    st = st._replace(status=jnp.asarray(7, jnp.int32))
                     break
                 st = progs.direction(st, bounds)
                 continue
@@ -668,6 +680,14 @@ def solve(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverOpt
                         stationarity=errors[1], complementarity=errors[2], mu=st.mu,
                         iterations=np.int32(int(st.iteration) - 1), evaluations=st.evaluations, status=st.status,
                         history=st.history)
+
+
+def _stalled(recent) -> bool:
+    """Whether the last accepted steps were all tiny and did not reduce E_0 (see ``_STALL_ITERATIONS``)."""
+    if len(recent) < recent.maxlen:
+        return False
+    start, *later = recent
+    return all(step < _STALL_STEP for _, step in later) and min(e for e, _ in later) > (1 - _STALL_GAIN) * start[0]
 
 
 class Certificate(NamedTuple):
