@@ -560,3 +560,13 @@ def test_one_common_gain_frontier_converges_to_an_independent_optimum():
         ref = so.minimize(true_objective, [np.log(r0) + 0.05, np.log(design.beta) - 0.05], method="Nelder-Mead",
                           options={"xatol": 1e-10, "fatol": 1e-13, "maxiter": 4000})
         assert design.objective == pytest.approx(ref.fun, rel=1e-7)
+
+
+def test_a_stalled_solve_says_what_to_change():
+    import types
+
+    from riskdesign.design.optimizer import _warn_unconverged
+
+    with pytest.warns(rd.RiskDesignWarning, match=r"KKT residual 2\.76e-08 > tol 1e-08, stop: stalled.*"
+                                                  r"options\.hessian='exact'"):
+        _warn_unconverged(types.SimpleNamespace(status="stalled", kkt=2.76e-8), rd.DesignOptions())
