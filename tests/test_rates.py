@@ -196,6 +196,27 @@ def test_event_rates_from_the_graph():
     assert float(r.platoon_collision_rate) == pytest.approx(float(np.sum(r.collision_rate)), rel=1e-14)
 
 
+def test_event_rates_of_one_event_only():
+    both = rd.event_rates(W, **P, c=C, a=A, h=H)
+    col = rd.event_rates(W, **P, collision=rd.Collision(c=C, eps=0.05))
+    det = rd.event_rates(W, **P, a=A, h=H)
+    np.testing.assert_array_equal(np.asarray(col.collision_rate), np.asarray(both.collision_rate))
+    np.testing.assert_array_equal(np.asarray(det.detachment_mtbe), np.asarray(both.detachment_mtbe))
+    assert col.detachment_rate is None and col.platoon_detachment_rate is None and col.detachment_level is None
+    assert det.collision_rate is None and det.collision_mtbe is None
+    assert jax.tree_util.tree_leaves(col)   # still a pytree (None fields are empty subtrees)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({}, r"collision: expected collision= \(or c=\) and/or detachment= \(or a=, h=\), got neither"),
+    ({"a": A}, r"h: expected a value with a= \(or detachment=rd.Detachment\(...\)\), got None"),
+    ({"c": C, "h": H}, r"a: expected a value with h= \(or detachment=rd.Detachment\(...\)\), got None"),
+])
+def test_event_rates_needs_one_complete_event(kwargs, match):
+    with pytest.raises(rd.InvalidArgumentError, match=match):
+        rd.event_rates(W, **P, **kwargs)
+
+
 def test_unstable_gives_inf_with_zero_gradient_and_jit_vmap_equal_eager():
     rate = lambda s, v: rd.crossing_rate(s, v, d=1.0, c=1.5)  # noqa: E731
     assert float(rate(jnp.inf, 1.0)) == math.inf and float(rate(0.2, jnp.inf)) == math.inf

@@ -501,6 +501,9 @@ class EventRates:
         Mean time between events (hours).
     platoon_collision_rate, platoon_detachment_rate : jax.Array
         Sums over pairs.
+
+    The fields of an event that was not asked for (:func:`event_rates` with
+    only a collision or only a detachment specification) are ``None``.
     """
 
     sigma: jax.Array
@@ -526,7 +529,8 @@ def event_rates(weights, platoon: Platoon | None = None, *, beta, collision: Col
         As in :func:`riskdesign.sigma`; the platoon needs ``d``.
     collision, detachment : Collision, Detachment, keyword-only
         The event sets (their ``eps`` is not used); or the keywords ``c``,
-        ``a``, ``h``.
+        ``a``, ``h``.  One of the two is enough: the other event's fields
+        of the result are then ``None``.
     g, tau, d, c, a, h : float, keyword-only
         Keyword conveniences instead of ``platoon``, ``collision``,
         ``detachment``.
@@ -549,23 +553,37 @@ def event_rates(weights, platoon: Platoon | None = None, *, beta, collision: Col
     >>> r = rd.event_rates(topologies.complete(4, 2.0), g=1.0, tau=0.1, beta=1.0, d=1.0, c=1.5, a=2.0, h=1.0)
     >>> [round(float(x), 2) for x in r.collision_rate[:2]], round(float(r.platoon_detachment_rate), 1)
     ([132.77, 132.77], 7431.1)
+    >>> only = rd.event_rates(topologies.complete(4, 2.0), g=1.0, tau=0.1, beta=1.0, d=1.0, c=1.5)
+    >>> round(float(only.collision_rate[0]), 2), only.detachment_rate
+    (132.77, None)
     """
     platoon = resolve_platoon(platoon, g=g, tau=tau, d=d, what="event_rates")
-    c, a, h = resolve_events(collision, detachment, c=c, a=a, h=h)
+    c, a, h = _requested_events(collision, detachment, c, a, h)
     d = platoon.require_d("event_rates")
     sigma = gap_sigma(weights, platoon, beta=beta, method=method)
     sigma_v = velocity_sigma(weights, platoon, beta=beta, method=method)
     common = dict(d=d, delta=delta, time_unit=time_unit)
-    col = crossing_rate(sigma, sigma_v, event="collision", c=c, **common)
-    det = crossing_rate(sigma, sigma_v, event="detachment", a=a, h=h, **common)
-    return EventRates(
-        sigma=sigma, sigma_v=sigma_v,
-        collision_level=crossing_level(event="collision", d=d, c=c, delta=delta),
-        detachment_level=crossing_level(event="detachment", d=d, a=a, h=h, delta=delta),
-        collision_rate=col, detachment_rate=det,
-        collision_mtbe=mean_time_between_events(col), detachment_mtbe=mean_time_between_events(det),
-        platoon_collision_rate=jnp.sum(col), platoon_detachment_rate=jnp.sum(det),
-    )
+    fields = {}
+    for event, given, params in (("collision", c is not None, {"c": c}),
+                                 ("detachment", a is not None, {"a": a, "h": h})):
+        rate = crossing_rate(sigma, sigma_v, event=event, **params, **common) if given else None
+        fields.update({f"{event}_level": crossing_level(event=event, d=d, delta=delta, **params) if given else None,
+                       f"{event}_rate": rate, f"{event}_mtbe": mean_time_between_events(rate) if given else None,
+                       f"platoon_{event}_rate": jnp.sum(rate) if given else None})
+    return EventRates(sigma=sigma, sigma_v=sigma_v, **fields)
+
+
+def _requested_events(collision, detachment, c, a, h):
+    """(c, a, h) of the events asked for, None for the event that is not: at least one, each complete."""
+    c, a, h = resolve_events(collision, detachment, c=c, a=a, h=h, defaults={"c": None, "a": None, "h": None})
+    if (a is None) != (h is None):
+        missing = "a" if a is None else "h"
+        raise InvalidArgumentError(f"{missing}: expected a value with {'h' if missing == 'a' else 'a'}= (or "
+                                   "detachment=rd.Detachment(...)), got None")
+    if c is None and a is None:
+        raise InvalidArgumentError("collision: expected collision= (or c=) and/or detachment= (or a=, h=), "
+                                   "got neither")
+    return c, a, h
 
 
 def f_v_infimum() -> tuple[float, float, float]:
