@@ -399,3 +399,17 @@ def test_nan_in_any_argument_never_gives_a_finite_f(where, other, method):
     assert math.isnan(float(_SCALAR_F[method](s1, s2)))
     lam, beta, tau = (s1, 0.5, 0.1) if where == "s1" else (1.0, s2, 0.1) if where == "s2" else (s1, s2, other)
     assert math.isnan(float(_SCALAR_MODE[method](lam, beta, tau)))
+
+
+def test_delay_derivative_outside_s_is_zero_not_inf():
+    # out of S the variances are +inf with zero gradient in every argument, the delay included (a plain
+    # tau**3 * f carried 3 tau^2 * inf into d/dtau)
+    for variance in (rd.mode_variance, rd.velocity_mode_variance):
+        grads = jax.grad(lambda lam, beta, tau: variance(lam, beta, tau), argnums=(0, 1, 2))(1.0, 2.0, 0.8)
+        assert float(variance(1.0, 2.0, 0.8)) == np.inf
+        assert [float(g) for g in grads] == [0.0, 0.0, 0.0]
+    # inside S the delay derivative is unchanged: central differences of the variance itself
+    h = 1e-6
+    for variance in (rd.mode_variance, rd.velocity_mode_variance):
+        fd = (float(variance(1.0, 2.0, 0.1 + h)) - float(variance(1.0, 2.0, 0.1 - h))) / (2 * h)
+        assert float(jax.grad(lambda t: variance(1.0, 2.0, t))(0.1)) == pytest.approx(fd, rel=1e-7)

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 from .._config import ensure_float64
 from ._lyapunov import f_lyapunov_raw
 from .._validation import as_float, check_option
-from .stability import in_stability_region
+from .stability import delay_power_times, in_stability_region
 
 __all__ = ["f", "mode_variance", "METHODS"]
 
@@ -174,7 +174,7 @@ def mode_variance(lam, beta, tau, *, method: str = DEFAULT_METHOD):
     lam_safe = jnp.where(valid, lam, 1.0)
     beta_safe = jnp.where(valid, beta, 1.0)
     tau_big = jnp.where(small | ~valid, 1.0, tau)
-    delayed = tau_big**3 * f(lam_safe * tau_big, beta_safe * tau_big, method=method) / (2 * jnp.pi)
+    delayed = delay_power_times(tau_big, f(lam_safe * tau_big, beta_safe * tau_big, method=method), 3) / (2 * jnp.pi)
     expansion = _delay_free_expansion(lam_safe, beta_safe, jnp.where(small, tau, 0.0))
     unknown = jnp.isnan(lam) | jnp.isnan(beta) | jnp.isnan(tau)
     return jnp.where(unknown, jnp.nan, jnp.where(valid, jnp.where(small, expansion, delayed), jnp.inf))

@@ -42,6 +42,27 @@ _HALF_PI = jnp.pi / 2
 _NEWTON_STEPS = 8
 
 
+def delay_power_times(tau, value, power: int):
+    r"""``tau**power * value``, and ``+inf`` with zero derivative where ``value`` is ``+inf``.
+
+    The mode variances are :math:`\tau^p` times a kernel that is ``+inf``
+    outside S with zero gradient; a plain product would carry
+    :math:`p\tau^{p-1}\cdot\infty` into the :math:`\tau`-derivative there
+    (``+inf`` instead of the documented 0).
+
+    Examples
+    --------
+    >>> import jax
+    >>> from riskdesign.kernel.stability import delay_power_times
+    >>> float(jax.grad(lambda t: delay_power_times(t, float("inf"), 3))(0.8))
+    0.0
+    >>> float(jax.grad(lambda t: delay_power_times(t, 2.0, 3))(0.5))
+    1.5
+    """
+    finite = jnp.isfinite(value)
+    return jnp.where(finite, tau**power * jnp.where(finite, value, 0.0), value)
+
+
 def _newton(residual, derivative, target, a0, lo, hi):
     """Clamped Newton iterations for ``residual(a) = target`` on ``(lo, hi)``."""
     # a rolled loop: keeps compiled programs that call this (the optimizer

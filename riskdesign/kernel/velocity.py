@@ -82,7 +82,7 @@ import jax.numpy as jnp
 from .._config import ensure_float64
 from .._validation import as_float, check_option
 from ._lyapunov import _expm_minus_identity_coefficients
-from .stability import in_stability_region
+from .stability import delay_power_times, in_stability_region
 
 __all__ = ["f_v", "velocity_mode_variance", "raw_velocity_function", "METHODS"]
 
@@ -251,7 +251,7 @@ def velocity_mode_variance(lam, beta, tau, *, method: str = DEFAULT_METHOD):
     small = valid & (jnp.maximum(lam, beta) * tau < _SMALL_DELAY)
     lam_safe, beta_safe = jnp.where(valid, lam, 1.0), jnp.where(valid, beta, 1.0)
     tau_big = jnp.where(small | ~valid, 1.0, tau)
-    delayed = tau_big * f_v(lam_safe * tau_big, beta_safe * tau_big, method=method) / (2 * jnp.pi)
+    delayed = delay_power_times(tau_big, f_v(lam_safe * tau_big, beta_safe * tau_big, method=method), 1) / (2 * jnp.pi)
     expansion = _delay_free_expansion(lam_safe, beta_safe, jnp.where(small, tau, 0.0))
     value = jnp.where(valid, jnp.where(small, expansion, delayed), jnp.inf)
     return jnp.where(jnp.isnan(lam) | jnp.isnan(beta) | jnp.isnan(tau), jnp.nan, value)
