@@ -4,8 +4,10 @@
 #   riskdesign run configs/study_scaling.yaml --out results/scaling --workers 2        # 2 local processes
 #   riskdesign run configs/study_scaling.yaml --out results/scaling --scheduler tcp://HOST:8786   # a cluster
 # (docs/cluster.md: SLURM/PBS with dask-jobqueue).  Interrupted runs continue with --resume.
-# Cost: the per-link designs (n <= 50) take seconds each; the common-gain designs of n = 100, 200, 500
-# tens of seconds each (n = 500 path, one gain: 45 s cold on a loaded 2-core machine, 2026-12-18).
+# Cost (measured on a loaded 2-core machine, 2026-12-18): per-link designs with their frontier take seconds
+# (n = 50 complete: ~1 min); the common-gain points of n = 100-500 up to several minutes each, most of
+# it the frontier (n = 500 path: 490 s, of it 6 s the design).  In all, hours on 2 cores: a job for a
+# cluster (--scheduler), or drop n = 500 / the frontier for a first look.
 experiment: study
 name: scaling
 seed: 0

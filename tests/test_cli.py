@@ -259,3 +259,27 @@ def test_the_help_transcripts_in_docs_cli_md_are_current(command, capsys, monkey
     shown = re.search(rf"```console\n\$ riskdesign {command + ' ' if command else ''}--help\n(.*?)\n```", doc, re.S)
     assert shown is not None, f"docs/cli.md: no transcript of 'riskdesign {command} --help'"
     assert shown.group(1) == live
+
+
+def test_sigterm_stops_a_run_as_ctrl_c_does(tmp_path, capsys):
+    # a batch system's time limit (SIGTERM): run.json says interrupted and how to resume; exit code 128 + 15
+    import json
+    import os
+    import signal
+    import time
+
+    from riskdesign.app import run_folder as rf
+
+    def handler(args):
+        def work():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)   # the signal arrives first
+            return {}
+
+        return rf.record(tmp_path, {"status": "running", "config_hash": "h"}, work, lambda exc: "kept; --resume")
+
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli.guarded(handler, argparse.Namespace()) == cli.TERMINATED == 143
+    assert json.loads((tmp_path / rf.STATE_FILE).read_text())["status"] == "interrupted"
+    assert "riskdesign: kept; --resume" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -180,11 +180,19 @@ def test_run_json_says_where_a_one_point_run_ran(tmp_path):
                         "no cluster started)")
 
 
-def test_failed_units_are_named_and_the_others_kept(tmp_path):
+def test_failed_units_are_named_and_the_others_kept(tmp_path, capsys):
     units = [rf.Unit(f"u{i}", f"k{i}", i) for i in range(5)]
+    finished_before_the_failure_was_told = []
+
+    def work(x):
+        if x == 4:   # runs after u3 failed: its line must already be on stderr
+            finished_before_the_failure_was_told.append("failed (ValueError" in capsys.readouterr().err)
+        return _fail_on_three(x)
+
     with pytest.raises(TaskError, match=r"1 of 5 items failed: u3 \(ValueError: three is not allowed\)\. The 4 "
                                          r"finished are kept in .*--resume") as info:
-        rf.run_units(tmp_path, units, _fail_on_three, what="items")
+        rf.run_units(tmp_path, units, work, what="items")
+    assert finished_before_the_failure_was_told == [True]   # told at once, not only in the final summary
     assert info.value.failed == {"u3": "ValueError: three is not allowed"}
     assert sorted(_points(tmp_path)) == ["u0.json", "u1.json", "u2.json", "u4.json"]
     # the rerun computes only the failed unit

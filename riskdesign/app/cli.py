@@ -30,9 +30,11 @@ import argparse
 import contextlib
 import math
 import re
+import signal
 import sys
+import threading
 import warnings
-from typing import Callable, NamedTuple, Sequence
+from typing import Callable, Iterator, NamedTuple, Sequence
 
 from .. import __version__
 from ..errors import InvalidArgumentError, InvalidTypeError, ResourceError, RiskDesignError, RiskDesignWarning
@@ -43,6 +45,8 @@ PROG = "riskdesign"
 USAGE_ERROR = 2
 #: exit code after Ctrl-C: 128 + SIGINT, as a shell reports a process killed by SIGINT
 INTERRUPTED = 130
+#: exit code after SIGTERM: 128 + 15
+TERMINATED = 143
 
 
 class Command(NamedTuple):
@@ -237,6 +241,31 @@ def _one_line_warnings():
         warnings.showwarning = previous
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[list]:
+    """SIGTERM (``kill``, a batch system's time limit) stops the run as Ctrl-C does (main thread only).
+
+    Python's default SIGTERM ends the process at once: ``run.json`` stayed
+    ``running`` and the finished units were not named.  Raised as a
+    ``KeyboardInterrupt``, the run folder records ``interrupted`` and how to
+    resume.  Yields a list that is non-empty once SIGTERM arrived.
+    """
+    arrived: list = []
+    if threading.current_thread() is not threading.main_thread():
+        yield arrived
+        return
+
+    def stop(signum, frame):
+        arrived.append(signum)
+        raise KeyboardInterrupt("SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield arrived
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _interrupted_line(exc: KeyboardInterrupt) -> str:
     from .run_folder import RunInterrupted
 
@@ -257,14 +286,14 @@ def guarded(handler: Callable[[argparse.Namespace], int], args: argparse.Namespa
     Returns the handler's code, 2 after an error (``riskdesign: error: ...``)
     or 130 after Ctrl-C (``riskdesign: interrupted ...``).
     """
-    with _one_line_warnings():
+    with _one_line_warnings(), _sigterm_as_interrupt() as terminated:
         try:
             return handler(args)
         except RiskDesignError as exc:
             message = " ".join(str(exc).split())  # one line, whatever the message holds
         except KeyboardInterrupt as exc:
             print(f"{PROG}: {_interrupted_line(exc)}", file=sys.stderr)
-            return INTERRUPTED
+            return TERMINATED if terminated else INTERRUPTED
         except OSError as exc:  # not named by any layer yet: still one line, never a traceback
             message = _os_error_line(exc)
         except MemoryError:
@@ -283,6 +312,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = build_parser().parse_args(argv)
     code = guarded(args.handler, args)
-    if code in (USAGE_ERROR, INTERRUPTED):
+    if code in (USAGE_ERROR, INTERRUPTED, TERMINATED):
         raise SystemExit(code)
     return code

@@ -44,6 +44,7 @@ import re
 import shutil
 import signal
 import socket
+import sys
 import threading
 import time
 import warnings
@@ -552,7 +553,9 @@ def run_units(folder, units: Sequence[Unit], work: Callable[[Any], dict], *, pro
         for outcome in pool.map(work, [units[i].argument for i in pending]):
             unit = units[pending[outcome.index]]
             if outcome.error is not None:
-                failed[f"{unit.name} [{unit.label}]" if unit.label else unit.name] = outcome.error
+                name = f"{unit.name} [{unit.label}]" if unit.label else unit.name
+                failed[name] = outcome.error
+                _report_failure(progress, f"riskdesign: {what}: {name} failed ({outcome.error}); the others go on")
             else:
                 atomic_write_text(directory / f"{unit.name}.json",
                                   json.dumps(to_jsonable({"key": unit.key, "result": outcome.result})))
@@ -562,6 +565,14 @@ def run_units(folder, units: Sequence[Unit], work: Callable[[Any], dict], *, pro
     if failed:
         raise _failures(folder, failed, len(units), what)
     return results
+
+
+def _report_failure(progress, line: str) -> None:
+    """One line on stderr as soon as a unit fails (above the progress bar, which stays intact)."""
+    if progress is not None and hasattr(progress, "write"):
+        progress.write(line, file=sys.stderr)
+    else:
+        print(line, file=sys.stderr, flush=True)
 
 
 def _failures(folder, failed: dict, total: int, what: str):
