@@ -383,7 +383,12 @@ def test_monte_carlo_batches_are_identical_serial_and_on_workers(tmp_path):
             row.pop("seconds")
             strip[name][file] = row
     assert strip["serial"] == strip["workers"]  # every statistic of every batch, to the last bit
-    assert [strip["serial"][f"mc_{i:02d}.json"]["seed"] for i in range(5)] == [2, 3, 4, 5, 6]
+    seeds = [strip["serial"][f"mc_{i:02d}.json"]["seed"] for i in range(5)]
+    names = [strip["serial"][f"mc_{i:02d}.json"]["config"] for i in range(5)]
+    # each batch's seed from the config's seed and the batch's own name: no two share a stream, and
+    # neighbouring config seeds do not overlap (seed + index did: seed 2's batch 1 = seed 3's batch 0)
+    assert seeds == [ex.task_seed(2, f"monte carlo batch {name}") for name in names]
+    assert len(set(seeds)) == 5 and not set(seeds) & {ex.task_seed(3, f"monte carlo batch {n}") for n in names}
 
 
 @pytest.mark.slow  # CI job 4 runs it (.ci/run)

@@ -157,18 +157,23 @@ def validation_row(cfg, item) -> dict:
     """One Monte Carlo batch (a unit of work): simulate one validation configuration, compare with both theories.
 
     ``item`` is (index, name) of :func:`_validation_configs`; the batch's seed
-    is the config's seed plus its index, wherever it runs.
+    is :func:`~riskdesign.app.execution.task_seed` of the config's seed and
+    the batch's name, wherever it runs (``seed + index`` made the streams of
+    neighbouring config seeds overlap: seed 0's batch 1 was seed 1's batch 0).
     """
     import scipy.stats
 
+    from riskdesign.app.execution import task_seed
+
     index, name = item
+    batch_seed = task_seed(cfg["seed"], f"monte carlo batch {name}")
     w, g, tau, beta, dt = _validation_configs(cfg)[name]
     v = cfg["validation"]
     theory = np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta))
     disc = rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=dt)
     t0 = time.perf_counter()
     res = rd.simulate(w, g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=dt,
-                      n_paths=v["n_paths"], seed=cfg["seed"] + index, burn_in=v["burn_in"],
+                      n_paths=v["n_paths"], seed=batch_seed, burn_in=v["burn_in"],
                       c=1.0 / (1 - 1.6 * float(np.median(disc))))
     took = time.perf_counter() - t0
     est = rd.empirical_sigma(res, level=0.99)
@@ -184,7 +189,7 @@ def validation_row(cfg, item) -> dict:
         in_ci_discrete=int(np.sum((est.lower <= disc) & (disc <= est.upper))),
         frac_in_ci=int(np.sum((frac.lower <= p_gauss) & (p_gauss <= frac.upper))),
         p_collision=[float(p_gauss.min()), float(p_gauss.max())],
-        gaps=len(theory), seconds=took, seed=cfg["seed"] + index)
+        gaps=len(theory), seconds=took, seed=batch_seed)
 
 
 def validation_table(cfg, *, out_dir=None, pool=None):
