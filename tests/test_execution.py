@@ -291,6 +291,16 @@ def test_sweep_is_identical_serial_and_on_workers(tmp_path, pool):
     assert json.loads((tmp_path / "workers" / rf.STATE_FILE).read_text())["execution"] == "2 local workers"
 
 
+def test_a_sweep_on_an_existing_scheduler_is_identical_to_serial(tmp_path, pool):
+    # --scheduler ADDRESS: a client of a running cluster (here the module's local one, on localhost)
+    address = pool.client().scheduler_info()["address"]
+    serial = run_experiment(SWEEP, tmp_path / "serial", quiet=True)
+    remote = run_experiment(SWEEP, tmp_path / "remote", quiet=True, execution=ex.Execution(scheduler=address))
+    assert serial == remote
+    assert _points(tmp_path / "serial") == _points(tmp_path / "remote")  # bitwise, file by file
+    assert json.loads((tmp_path / "remote" / rf.STATE_FILE).read_text())["execution"] == f"scheduler {address}"
+
+
 @pytest.mark.slow  # CI job 4 runs it (.ci/run)
 def test_study_is_identical_serial_and_on_workers(tmp_path):
     config = {"experiment": "study", "seed": 3, "platoon": {"n": 4, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.0},
