@@ -24,7 +24,7 @@ import pytest
 from riskdesign.app import execution as ex
 from riskdesign.app import run_folder as rf
 from riskdesign.app.runner import run_experiment
-from riskdesign.errors import InvalidArgumentError, TaskError
+from riskdesign.errors import InvalidArgumentError, RiskDesignWarning, TaskError
 
 distributed = pytest.importorskip("distributed", reason="Dask is the riskdesign[dask] extra (in the test extra)")
 import cloudpickle  # noqa: E402  (a dependency of distributed)
@@ -450,3 +450,21 @@ def test_a_failing_unit_is_named_once_without_a_worker_traceback(tmp_path):
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[(0, None), (1, 'ValueError: three is not allowed')]"
     assert "Compute Failed" not in out.stderr and "Traceback" not in out.stderr
+
+
+def _warn_and_square(x):
+    import warnings
+
+    import riskdesign as rd
+
+    warnings.warn(f"unit {x} is only approximate", rd.RiskDesignWarning)
+    return x * x
+
+
+def test_warnings_of_units_on_workers_reach_the_client(pool):
+    # raised again in the client (the CLI then shows its one-line form), not printed raw by each worker
+    with pytest.warns(RiskDesignWarning) as caught:
+        results = pool.map_in_order(_warn_and_square, [2, 3])
+    assert results == [4, 9]
+    assert sorted(str(w.message) for w in caught if issubclass(w.category, RiskDesignWarning)) == [
+        "unit 2 is only approximate", "unit 3 is only approximate"]

@@ -51,6 +51,7 @@ import secrets
 import signal
 import threading
 import traceback
+import warnings
 from typing import Any, Callable, Iterator, NamedTuple, Sequence
 
 import numpy as np
@@ -227,6 +228,13 @@ class _UnitFailed(NamedTuple):
     line: str
 
 
+class _UnitDone(NamedTuple):
+    """A unit's result from a worker, with the warnings it raised there (category, message)."""
+
+    result: Any
+    warnings: tuple
+
+
 def _on_worker(function: Callable, argument, cache: str | None, cpus: tuple = ()):
     """What a worker runs: its CPU (local workers), the client's compilation cache and float64, then the unit.
 
@@ -242,9 +250,14 @@ def _on_worker(function: Callable, argument, cache: str | None, cpus: tuple = ()
     enable_compilation_cache(cache or "")
     ensure_float64()
     try:
-        return function(argument)
+        # the unit's warnings travel back with its result: raised again in the client, they are shown
+        # the client's way (the CLI's one-line "riskdesign: warning: ..."), not printed raw by the worker
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = function(argument)
     except Exception as exc:  # noqa: BLE001 - any unit error is reported by key, the others go on
         return _UnitFailed(_error_line(exc))
+    return _UnitDone(result, tuple((w.category, str(w.message)) for w in caught))
 
 
 #: Dask settings for the local workers this pool starts (``--workers N``), each measured on a 40-point study
@@ -491,7 +504,9 @@ class Pool:
                 elif isinstance(result := future.result(), _UnitFailed):
                     outcome = Outcome(index, None, result.line)
                 else:
-                    outcome = Outcome(index, result, None)
+                    for category, message in result.warnings:
+                        warnings.warn(message, category, stacklevel=2)
+                    outcome = Outcome(index, result.result, None)
                 future.release()  # the result is the caller's now: free the worker's memory
                 yield outcome
         finally:
