@@ -332,6 +332,15 @@ def test_xi_lower_bound_two_vehicles():
     assert float(xi_lower_bound(2, tau, beta)) == pytest.approx(2 * tau / _vartheta(beta * tau), rel=1e-12)
 
 
+@pytest.mark.parametrize("tau, beta", [(0.4, 2.0), (0.1, 9.5)])
+def test_xi_lower_bound_closed_form_where_vartheta_is_below_one(tau, beta):
+    # beta tau = 0.8, 0.95: vartheta < 1, so dividing by 1 instead of vartheta would give a smaller (still
+    # valid, hence unnoticed by Theorem 6's inequality) bound
+    theta = _vartheta(beta * tau)
+    assert 0 < theta < 1
+    assert float(xi_lower_bound(5, tau, beta)) == pytest.approx(20 * tau / theta, rel=1e-12)
+
+
 @pytest.mark.parametrize("beta", [1 / 0.3, 5.0])
 def test_xi_lower_bound_is_infinite_and_flat_where_no_graph_is_stable(beta):
     # beta tau >= 1: vartheta = 0 and the bound is +inf for every tau, beta nearby, so both derivatives are
