@@ -72,7 +72,7 @@ _EXPORTS = {
     # simulation layer
     "simulate": "simulation.monte_carlo", "SimulationResult": "simulation.monte_carlo",
     "empirical_sigma": "simulation.monte_carlo", "empirical_fraction": "simulation.monte_carlo",
-    "discrete_stationary_sigma": "simulation.monte_carlo",
+    "discrete_stationary_sigma": "simulation.monte_carlo", "merge_simulations": "simulation.monte_carlo",
     # experiments and CLI layer
     "run_experiment": "app.runner", "load_config": "app.config",
 }

@@ -401,6 +401,35 @@ def test_monte_carlo_batches_are_identical_serial_and_on_workers(tmp_path):
     assert len(set(seeds)) == 5 and not set(seeds) & {ex.task_seed(3, f"monte carlo batch {n}") for n in names}
 
 
+# as in the test above: a 3 s horizon leaves NaN intervals for some configurations (NumPy warns)
+@pytest.mark.filterwarnings("ignore:Degrees of freedom:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
+def test_a_large_monte_carlo_run_is_split_into_path_ranges_and_merged(tmp_path):
+    """Reference: the same validation in one piece per configuration (paths_per_unit >= n_paths)."""
+    config = {"experiment": "simulate", "seed": 2,
+              "platoon": {"n": 6, "g": 2.0, "tau": 0.07, "d": 1.0, "beta": 1 / 3},
+              "risk": {"c": 1.0, "eps_collision": 0.01}, "graph": {"kind": "random", "p": 0.7},
+              "simulation": {"r_tau0": [1.0], "r_delay": [1.0], "t_figure": 0.5, "dt_figure": 0.01, "n_paths": 10,
+                             "t_end": 3.0, "burn_in": 0.5, "dt": 0.01, "dt_list": [0.035, 0.0175, 0.00875],
+                             "coarse_dt": 0.035, "paths_per_unit": 4},
+              "output": {"figures": False}}
+    run_experiment(config, tmp_path / "split", quiet=True)
+    names = sorted(_points(tmp_path / "split"))
+    assert names == [f"mc_{i:02d}_{j:04d}.json" for i in range(5) for j in range(3)]  # paths 0-3, 4-7, 8-9
+    ranges = [json.loads(_points(tmp_path / "split")[f"mc_00_{j:04d}.json"])["result"]["path_range"] for j in range(3)]
+    assert ranges == [[0, 4], [4, 8], [8, 10]]
+    whole = dict(config, simulation=dict(config["simulation"], paths_per_unit=10))
+    run_experiment(whole, tmp_path / "whole", quiet=True)
+    assert sorted(_points(tmp_path / "whole")) == [f"mc_{i:02d}.json" for i in range(5)]
+    rows = [json.loads((tmp_path / name / "data.json").read_text())["validation"]
+            for name in ("split", "whole")]
+    for a, b in zip(*rows):
+        assert (a["units"], b["units"], a["paths"], b["paths"]) == (3, 1, 10, 10)
+        for key in ("in_ci_theory", "in_ci_discrete", "frac_in_ci", "seed", "config"):
+            assert a[key] == b[key], key
+        for key in ("rel_err_theory", "rel_err_discrete", "ci_halfwidth"):
+            assert a[key] == pytest.approx(b[key], rel=1e-12, nan_ok=True), key
+
+
 @pytest.mark.slow  # CI job 4 runs it (.ci/run)
 def test_multistart_solves_on_workers_give_the_serial_design(pool):
     import numpy as np
@@ -414,6 +443,48 @@ def test_multistart_solves_on_workers_give_the_serial_design(pool):
     spread = rd.optimize(w, platoon, beta0=2.0, options=options, map_starts=pool.map_in_order)
     assert np.array_equal(serial.weights, spread.weights) and serial.beta == spread.beta
     assert serial.converged and spread.converged
+
+
+MULTISTART = {"experiment": "optimize", "seed": 0, "platoon": {"n": 6, "g": 1.5, "tau": 0.1, "d": 0.5, "beta": 2.0},
+              "graph": {"kind": "random", "p": 0.5}, "design": {"objective": "max_sigma", "n_starts": 3},
+              "output": {"figures": False, "graphml": False}}
+
+
+def test_unit_map_keeps_each_call_and_reuses_it(tmp_path):
+    calls = []
+
+    def square(x):
+        calls.append(x)
+        if x == 3 and len(calls) < 4:
+            raise KeyboardInterrupt  # killed while the third call runs
+        return x * x
+
+    mapped = rf.unit_map(tmp_path, "sq", "demo")
+    with pytest.raises(KeyboardInterrupt):
+        mapped(square, [1, 2, 3])
+    assert sorted(p.name for p in (tmp_path / rf.UNITS_DIR).iterdir()) == ["sq_000.json", "sq_001.json"]
+    assert mapped(square, [1, 2, 3]) == [1, 4, 9] and calls == [1, 2, 3, 3]  # only the unfinished call again
+    assert rf.unit_map(tmp_path, "sq", "other key")(square, [1]) == [1] and calls[-1] == 1  # another key: solved
+
+
+def test_multistart_solves_are_kept_and_a_resumed_run_solves_only_the_others(tmp_path):
+    first = run_experiment(MULTISTART, tmp_path / "full", quiet=True)
+    points = tmp_path / "full" / rf.UNITS_DIR
+    assert sorted(p.name for p in points.iterdir()) == ["start_000.json", "start_001.json", "start_002.json"]
+    # as left by a kill after the first start: its file, no results, state "interrupted"
+    cut = tmp_path / "cut"
+    run_experiment(MULTISTART, cut, quiet=True)
+    for name in ("start_001.json", "start_002.json", "results.json", "design.json"):
+        (cut / (rf.UNITS_DIR if name.startswith("start") else "") / name).unlink()
+    state = rf.read_state(cut)
+    rf.write_state(cut, {**state, "status": "interrupted", "summary": None})
+    kept = (cut / rf.UNITS_DIR / "start_000.json").stat().st_mtime_ns
+    resumed = run_experiment(MULTISTART, cut, quiet=True, resume=True)
+    assert (cut / rf.UNITS_DIR / "start_000.json").stat().st_mtime_ns == kept  # read back, not solved again
+    assert (cut / rf.UNITS_DIR / "start_002.json").exists()
+    full, again = (json.loads((d / "design.json").read_text()) for d in (tmp_path / "full", cut))
+    assert full["weights"] == again["weights"] and full["beta"] == again["beta"]  # bitwise the same design
+    assert resumed["objective"] == first["objective"]
 
 
 def test_map_in_order_names_failed_tasks():

@@ -530,3 +530,80 @@ def test_second_ctrl_c_interrupts_at_once():
     assert flag.pressed
     with pytest.raises(KeyboardInterrupt, match="second Ctrl-C"):
         flag._handler(2, None)
+
+
+# ------------------------------------------- parts of one run: path_range and merge_simulations
+
+PART_RUN = dict(g=1.0, tau=0.05, beta=0.5, d=1.0, t_end=4.0, dt=0.01, seed=8, burn_in=0.5, n_paths=600, c=1.2)
+
+
+def test_parts_of_a_run_merge_into_the_whole_run():
+    """Independent reference: the one-call run over all paths; parts split it at odd sizes and tile boundaries."""
+    w = complete_graph(1.0)[:5, :5]
+    whole = rd.simulate(w, **PART_RUN, save_every=50)
+    parts = [rd.simulate(w, **PART_RUN, save_every=50, path_range=r) for r in [(0, 2), (2, 258), (258, 600)]]
+    assert [p.params["n_paths"] for p in parts] == [2, 256, 342]
+    merged = rd.merge_simulations(parts)
+    # counts exactly; sums to rounding (the 2-path tile's matrix products round differently: ~4e-15 relative)
+    for name in ("path_collision", "path_detachment", "collision_fraction", "detachment_fraction",
+                 "collision_crossings", "detachment_crossings", "batch_count", "batch_collision", "batch_detachment"):
+        np.testing.assert_array_equal(getattr(merged, name), getattr(whole, name), err_msg=name)
+    for name in ("path_sum", "path_sumsq", "gaps", "gap_mean", "gap_var", "batch_sum", "batch_sumsq"):
+        np.testing.assert_allclose(getattr(merged, name), getattr(whole, name), rtol=1e-13, atol=1e-12, err_msg=name)
+    assert merged.n_samples == whole.n_samples and merged.params["path_range"] == (0, 600)
+    est, ref = rd.empirical_sigma(merged), rd.empirical_sigma(whole)
+    np.testing.assert_allclose(est.estimate, ref.estimate, rtol=1e-13)
+    np.testing.assert_allclose(est.upper, ref.upper, rtol=1e-12)
+    # a part is a run of its own paths: the same numbers as those paths of the whole run
+    np.testing.assert_allclose(parts[1].path_sumsq, whole.path_sumsq[2:258], rtol=1e-13)
+    assert rd.merge_simulations(parts[1:]).params["path_range"] == (2, 600)
+
+
+def test_a_small_part_keeps_the_time_batches_of_its_run():
+    """The chunks (and so the batches) follow the whole run's size, not the part's (a 2-path run alone differs)."""
+    w = complete_graph(1.0)[:5, :5]
+    run = {**PART_RUN, "t_end": 100.0, "burn_in": 5.0, "n_batches": 1}  # chunks limited by their time, not a batch
+    alone = rd.simulate(w, **{**run, "n_paths": 2})
+    part = rd.simulate(w, **run, path_range=(0, 2))
+    assert part.params["chunk_steps"] == rd.simulate(w, **run, path_range=(0, 8)).params["chunk_steps"]
+    assert alone.params["chunk_steps"] != part.params["chunk_steps"]  # so merging needs path_range, not n_paths
+
+
+def test_result_round_trips_through_json():
+    import json
+
+    w = complete_graph(1.0)[:3, :3]
+    res = rd.simulate(w, **{**PART_RUN, "n_paths": 4}, save_every=100)
+    back = rd.SimulationResult.from_dict(json.loads(json.dumps(res.to_dict())))
+    for name in ("gaps", "path_sum", "batch_sum", "gap_var", "times"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(res, name))
+    assert back.params["path_range"] == (0, 4) and back.seed == res.seed
+    np.testing.assert_array_equal(back.params["weights"], w)
+
+
+@pytest.mark.parametrize("path_range, match", [
+    ((1, 4), r"path_range: expected \(first, stop\) with an even first .* got \(1, 4\)"),
+    ((0, 601), r"stop <= n_paths = 600"),
+    ((4, 4), r"got \(4, 4\)"),
+    ((-2, 4), r"path_range\[0\]: expected an integer >= 0"),
+    (3, r"path_range: expected \(first, stop\) or None, got 3"),
+])
+def test_bad_path_range_is_named(path_range, match):
+    with pytest.raises(rd.errors.RiskDesignError, match=match):
+        rd.simulate(complete_graph(1.0)[:3, :3], **PART_RUN, path_range=path_range)
+
+
+def test_merge_refuses_parts_of_other_runs():
+    w = complete_graph(1.0)[:3, :3]
+    a = rd.simulate(w, **PART_RUN, path_range=(0, 2))
+    b = rd.simulate(w, **PART_RUN, path_range=(2, 4))
+    with pytest.raises(InvalidArgumentError, match=r"parts\[1\]: a part of another run \(seed 9 != 8\)"):
+        rd.merge_simulations([a, rd.simulate(w, **{**PART_RUN, "seed": 9}, path_range=(2, 4))])
+    with pytest.raises(InvalidArgumentError, match=r"parts\[1\]: a part of another run \(params\['g'\] differs"):
+        rd.merge_simulations([a, rd.simulate(w, **{**PART_RUN, "g": 2.0}, path_range=(2, 4))])
+    with pytest.raises(InvalidArgumentError, match=r"parts\[1\]: path_range \(0, 2\) does not continue"):
+        rd.merge_simulations([b, a])
+    with pytest.raises(InvalidArgumentError, match=r"parts: expected at least one"):
+        rd.merge_simulations([])
+    with pytest.raises(InvalidTypeError, match=r"parts\[0\]: expected a SimulationResult, got int"):
+        rd.merge_simulations([1])

@@ -94,3 +94,24 @@ def test_a_small_study_runs_and_writes_its_outputs(tmp_path):
     assert common["max_sigma"] == pytest.approx(closed_form, rel=1e-8)
     # the optimum depends on n k only, so both sizes (per-link and common-gain designs) reach the same value
     assert data[0]["max_sigma"] == pytest.approx(data[1]["max_sigma"], rel=1e-6)
+
+
+def test_frontier_figure_draws_every_chain_and_counts_infinite_points():
+    from riskdesign.app.kinds.study import plot_study_frontiers
+
+    def point(n, family, xi, risks):
+        return {"n": n, "tau": 0.1, "family": family, "xi": xi, "max_sigma": risks[0], "max_collision_risk": None,
+                "parametrization": "edges",
+                "frontier": {"mu": [0.01, 0.1], "xi": [xi * 0.8, xi * 0.5], "max_risk": risks[1:],
+                             "risk_name": "sigma", "converged": [True, True]}}
+
+    points = [point(10, "path", 40.0, [0.30, 0.31, 0.35]), point(20, "path", 90.0, [0.40, 0.42, float("inf")]),
+              point(10, "complete", 3.0, [0.20, 0.21, 0.25])]
+    config = {"study": {"family": ["path", "complete"], "frontier": [0.01, 0.1]}}
+    ax = plot_study_frontiers(points, config)
+    chains = [line for line in ax.get_lines() if line.get_linestyle() == "-"]
+    assert len(chains) == 3
+    drawn = {tuple(np.round(line.get_xdata(), 6)) for line in chains}
+    assert (40.0, 32.0, 20.0) in drawn and (90.0, 72.0) in drawn  # the infinite point of n = 20 is left out
+    assert "1 with ∞ risk not drawn" in ax.get_title()
+    assert "effective resistance" in ax.get_xlabel() and "[m]" in ax.get_ylabel()

@@ -567,6 +567,37 @@ def run_units(folder, units: Sequence[Unit], work: Callable[[Any], dict], *, pro
     return results
 
 
+def unit_map(folder, prefix: str, key: str, *, pool=None, progress=None, what: str = "units",
+             label_of: Callable[[Any], str] | None = None) -> Callable[[Callable, Sequence], list]:
+    """A ``map(function, arguments)`` that runs each call as a unit of work of :func:`run_units`.
+
+    For callers that take a mapping function, such as
+    :func:`riskdesign.optimize`'s ``map_starts``: call ``i`` becomes the unit
+    ``points/<prefix>_<i>.json`` whose key is ``key`` with the call's index
+    and argument, so each finished call is kept as soon as it returns and a
+    rerun with ``--resume`` computes only the others.  ``function`` must
+    return JSON-safe values (:func:`riskdesign._io.to_jsonable`): a call read
+    back from its file returns lists for arrays.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> folder = tempfile.mkdtemp()
+    >>> square = unit_map(folder, "sq", "demo")
+    >>> square(lambda x: x * x, [1, 2, 3])
+    [1, 4, 9]
+    >>> sorted(p.name for p in (pathlib.Path(folder) / UNITS_DIR).iterdir())
+    ['sq_000.json', 'sq_001.json', 'sq_002.json']
+    """
+    def mapped(function: Callable, arguments: Sequence) -> list:
+        units = [Unit(f"{prefix}_{i:03d}", fingerprint({"key": key, "index": i, "argument": argument}), argument,
+                      label_of(argument) if label_of is not None else "")
+                 for i, argument in enumerate(arguments)]
+        return run_units(folder, units, function, progress=progress, pool=pool, what=what)
+
+    return mapped
+
+
 def _report_failure(progress, line: str) -> None:
     """One line on stderr as soon as a unit fails (above the progress bar, which stays intact)."""
     if progress is not None and hasattr(progress, "write"):

@@ -273,6 +273,10 @@ def _sigmas(prob: _Problem, w: np.ndarray, beta: float, *, checked: bool = False
 
 
 # ------------------------------------------------------------------------------ solve
+#: columns of a solve's history: scaled objective, KKT residual, barrier parameter, step length
+_HISTORY_COLUMNS = 4
+
+
 @dataclasses.dataclass
 class _Run:
     """One solve from one start."""
@@ -540,7 +544,7 @@ def _uniform(prob: _Problem, modes: tuple | None = None) -> _Run:
     # the reported value through the same evaluation as the solver's designs (the guard compares the two)
     value = _true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
     return _Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
-                evaluations=nfev, history=np.zeros((0, 4)), multipliers=None)
+                evaluations=nfev, history=np.zeros((0, _HISTORY_COLUMNS)), multipliers=None)
 
 
 def _mask_modes(prob: _Problem) -> tuple:
@@ -868,10 +872,31 @@ def _prepared_start(prob: _Problem, w0: np.ndarray):
     return _feasible(prob, w, prob.beta0, scale=prob.constraints.parametrization == "scale")
 
 
-def _solve_start(prob: _Problem, start) -> tuple:
-    """(run, label) of one start ``(label, w, β)``: the unit of work of a multistart."""
+def _solve_start(prob: _Problem, start) -> dict:
+    """The record of one start ``(label, w, β)``: the unit of work of a multistart.
+
+    A dict of plain values (see :func:`_start_record`), so that a caller's
+    ``map_starts`` may store it as JSON and hand it back after a restart.
+    """
     label, w, beta = start
-    return _solve_from(prob, w, beta), label
+    return _start_record(_solve_from(prob, w, beta), label)
+
+
+def _start_record(run: _Run, label: str) -> dict:
+    """``run`` and its start's label as a dict of floats, strings and arrays (JSON-safe via ``to_jsonable``)."""
+    return {"label": label, **dataclasses.asdict(run)}
+
+
+def _run_of(record: dict) -> tuple:
+    """(run, label) from a :func:`_start_record` record, also one read back from JSON (lists, "inf" strings)."""
+    fields = {k: v for k, v in record.items() if k != "label"}
+    multipliers = fields["multipliers"]
+    run = _Run(**{**fields, "w": np.asarray(fields["w"], dtype=float), "beta": float(fields["beta"]),
+                  "value": float(fields["value"]), "kkt": float(fields["kkt"]),
+                  "iterations": int(fields["iterations"]), "evaluations": int(fields["evaluations"]),
+                  "history": np.asarray(fields["history"], dtype=float).reshape(-1, _HISTORY_COLUMNS),
+                  "multipliers": None if multipliers is None else np.asarray(multipliers, dtype=float)})
+    return run, record["label"]
 
 
 def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None):
@@ -919,9 +944,10 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
         w_rand, beta_rand = _feasible(prob, w_rand, beta_rand, scale=False)
         starts.append((f"random {len(starts)}", w_rand, beta_rand))
     if map_starts is not None and len(starts) > 1:
-        runs = list(map_starts(functools.partial(_solve_start, prob), starts))
+        records = list(map_starts(functools.partial(_solve_start, prob), starts))
     else:
-        runs = [_solve_start(prob, start) for start in _with_progress(starts, opts.progress)]
+        records = [_solve_start(prob, start) for start in _with_progress(starts, opts.progress)]
+    runs = [_run_of(record) for record in records]
     best = min(runs, key=lambda r: (r[0].value, r[0].kkt))
     return best, [r for r, _ in runs], uniform
 

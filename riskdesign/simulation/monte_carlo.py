@@ -76,6 +76,7 @@ __all__ = [
     "empirical_sigma",
     "empirical_fraction",
     "discrete_stationary_sigma",
+    "merge_simulations",
     "clear_compiled",
     "METHODS",
 ]
@@ -129,7 +130,20 @@ class SimulationResult:
     params : dict
         Every parameter of the run (weights, g, tau, beta, d, dt, t_end,
         n_paths, burn_in, save_every, c, a, h, delay_steps, n_steps,
-        batch_steps, x0, v0).
+        batch_steps, x0, v0, and ``path_range`` (first, stop) and
+        ``run_paths``: the paths ``first .. stop-1`` of a ``run_paths``-path
+        run that this result holds; ``n_paths = stop - first``).
+
+    Examples
+    --------
+    A result survives a JSON round trip (for a file or another process):
+
+    >>> import json, numpy as np, riskdesign as rd
+    >>> w = np.ones((3, 3)) - np.eye(3)
+    >>> res = rd.simulate(w, g=1.0, tau=0.1, beta=1.0, d=1.0, t_end=5.0, dt=0.01, n_paths=4, seed=0)
+    >>> back = rd.SimulationResult.from_dict(json.loads(json.dumps(res.to_dict())))
+    >>> bool(np.array_equal(back.path_sum, res.path_sum)), back.params["path_range"]
+    (True, (0, 4))
     """
 
     times: np.ndarray | None
@@ -154,6 +168,38 @@ class SimulationResult:
     n_samples: int
     seed: int
     params: dict
+
+    def to_dict(self) -> dict:
+        """Every field as JSON-safe values (arrays as lists, non-finite floats as strings); see :meth:`from_dict`."""
+        from .._io import to_jsonable
+
+        return to_jsonable({f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "SimulationResult":
+        """The result whose :meth:`to_dict` is ``data`` (also after a JSON round trip: same floats)."""
+        from .._io import from_jsonable
+
+        def array(value):
+            return None if value is None else np.asarray(from_jsonable(value), dtype=float)
+
+        fields = {f.name: data[f.name] for f in dataclasses.fields(cls)}
+        for name in _ARRAY_FIELDS:
+            fields[name] = array(fields[name])
+        params = {k: from_jsonable(v) for k, v in fields["params"].items()}
+        for name in ("weights", "x0", "v0"):
+            params[name] = np.asarray(params[name], dtype=float)
+        if isinstance(params.get("beta"), list):
+            params["beta"] = np.asarray(params["beta"], dtype=float)
+        params["path_range"] = tuple(int(v) for v in params["path_range"])
+        return cls(**{**fields, "params": params, "n_samples": int(fields["n_samples"]), "seed": int(fields["seed"])})
+
+
+#: the array fields of a SimulationResult (None for times and gaps without save_every)
+_ARRAY_FIELDS = ("times", "gaps", "gap_mean", "gap_var", "collision_fraction", "detachment_fraction",
+                 "collision_crossings", "detachment_crossings", "batch_start", "batch_stop", "batch_count",
+                 "batch_sum", "batch_sumsq", "batch_collision", "batch_detachment", "path_sum", "path_sumsq",
+                 "path_collision", "path_detachment")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -539,6 +585,7 @@ class _Plan(NamedTuple):
     first_batch_chunk: int  # the chunk holding the end of the burn-in starts batch 0
     chunks_per_batch: int
     seconds: float  # estimated run time, without the compilation
+    first_path: int = 0  # global number of this run's first path (a part of a larger run: path_range)
 
 
 def _step_seconds(n, tile):
@@ -605,13 +652,17 @@ def _choose_tile(n, n_paths, m, n_saved, chunk, save_every):
     return _even(math.ceil(n_paths / n_tiles)), n_tiles, threads  # equal tiles
 
 
-def _plan_run(n, n_paths, m, n_steps, burn_steps, save_every, n_batches):
-    """Tiles, chunks and batches of a run, checked against the memory limit."""
+def _plan_run(n, n_paths, m, n_steps, burn_steps, save_every, n_batches, run_paths=None, first_path=0):
+    """Tiles, chunks and batches of a run, checked against the memory limit.
+
+    ``run_paths``: the whole run's paths when this is a part of it (``path_range``): the chunks, and so the
+    batches, are those of the whole run, so that the parts merge into exactly its batches.
+    """
     n_saved = 0 if save_every is None else n_steps // save_every + 1
     # pre-update states at steps 0 .. covered-1 are seen; the last save may be at step n_steps itself
     covered = max(n_steps, (n_saved - 1) * save_every + 1) if save_every else n_steps
     batch_target = math.ceil((n_steps - burn_steps) / n_batches)
-    rough_tile = min(max(_MIN_TILE_PATHS, _TILE_ELEMENTS // n), n_paths + 1)
+    rough_tile = min(max(_MIN_TILE_PATHS, _TILE_ELEMENTS // n), (run_paths or n_paths) + 1)
     target = int(min(max(1, _CHUNK_SECONDS / _step_seconds(n, rough_tile)), batch_target, MAX_CHUNK_STEPS))
     chunk = _chunk_steps(target, m)
     tile, n_tiles, workers = _choose_tile(n, n_paths, m, n_saved, chunk, save_every)
@@ -619,7 +670,7 @@ def _plan_run(n, n_paths, m, n_steps, burn_steps, save_every, n_batches):
     # one thread's throughput (a shared machine may give no second core); compilation (~2 s) not included
     seconds = n_tiles * n_chunks * chunk * _step_seconds(n, tile)
     return _Plan(n, n_paths, m, n_steps, burn_steps, save_every, n_saved, tile, n_tiles, workers, chunk, n_chunks,
-                 burn_steps // chunk, max(1, round(batch_target / chunk)), seconds)
+                 burn_steps // chunk, max(1, round(batch_target / chunk)), seconds, first_path)
 
 
 def _chunk_steps(target, m):
@@ -636,6 +687,103 @@ def _chunk_steps(target, m):
             f"dt: expected tau/dt below {MAX_CHUNK_STEPS} or with a divisor near {target}, got tau/dt = {m}"
         )
     return chunk
+
+
+def _check_path_range(path_range, n_paths):
+    """(first, stop) of ``path_range`` (None: all paths), checked against ``n_paths``."""
+    if path_range is None:
+        return 0, n_paths
+    try:
+        first, stop = path_range
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(f"path_range: expected (first, stop) or None, got {path_range!r}") from None
+    first, stop = check_integer(first, "path_range[0]", low=0), check_integer(stop, "path_range[1]", low=1)
+    if first % 2 or not first < stop <= n_paths:
+        raise InvalidArgumentError(
+            f"path_range: expected (first, stop) with an even first and 0 <= first < stop <= n_paths = {n_paths} "
+            f"(paths are simulated in pairs), got {tuple(path_range)!r}"
+        )
+    return first, stop
+
+
+# parameters that only describe how a part was laid out (they may differ between the parts of one run)
+_LAYOUT_PARAMS = ("n_paths", "path_range", "tile_paths", "workers")
+
+
+def merge_simulations(parts) -> SimulationResult:
+    r"""The run whose consecutive path ranges ``parts`` are (results of :func:`simulate` with ``path_range``).
+
+    Parameters
+    ----------
+    parts : sequence of SimulationResult
+        Parts of one run (same parameters, seed, time batches), in path
+        order with adjacent ``path_range``\ s (the first need not start at 0).
+
+    Returns
+    -------
+    SimulationResult
+        Per-path sums and saved gaps concatenated, batch sums and counts
+        added, pooled statistics recomputed: the result of one
+        :func:`simulate` call over the union of the ranges — counts, crossings
+        and fractions exactly (each path sees the same noise and the same
+        operations), sums, means and variances to rounding (a narrow tile's
+        matrix products may round differently, and batch sums are added in
+        another order: measured at most 4e-15 relative).
+
+    Raises
+    ------
+    InvalidTypeError
+        A part is not a SimulationResult.
+    InvalidArgumentError
+        No parts, parts of different runs (naming the first differing
+        parameter), or ranges that are not adjacent.
+
+    Examples
+    --------
+    >>> import numpy as np, riskdesign as rd
+    >>> w = np.ones((3, 3)) - np.eye(3)
+    >>> run = dict(g=1.0, tau=0.1, beta=1.0, d=1.0, t_end=10.0, dt=0.01, n_paths=8, seed=3)
+    >>> whole = rd.simulate(w, **run)
+    >>> parts = [rd.simulate(w, **run, path_range=r) for r in [(0, 2), (2, 8)]]
+    >>> merged = rd.merge_simulations(parts)
+    >>> bool(np.allclose(merged.gap_var, whole.gap_var, rtol=1e-13)), merged.params["path_range"]
+    (True, (0, 8))
+    >>> bool(np.array_equal(merged.collision_fraction, whole.collision_fraction))
+    True
+    """
+    from .._io import to_jsonable
+
+    parts = list(parts)
+    if not parts:
+        raise InvalidArgumentError("parts: expected at least one SimulationResult, got none")
+    for index, part in enumerate(parts):
+        if not isinstance(part, SimulationResult):
+            raise InvalidTypeError(f"parts[{index}]: expected a SimulationResult, got {type(part).__name__}")
+    first = parts[0]
+    for index, part in enumerate(parts[1:], start=1):
+        for name in sorted(set(first.params) | set(part.params)):
+            if name not in _LAYOUT_PARAMS and to_jsonable(first.params.get(name)) != to_jsonable(part.params.get(name)):
+                raise InvalidArgumentError(f"parts[{index}]: a part of another run (params[{name!r}] differs from "
+                                           "parts[0]'s)")
+        if part.seed != first.seed:
+            raise InvalidArgumentError(f"parts[{index}]: a part of another run (seed {part.seed} != {first.seed})")
+        if not (np.array_equal(part.batch_start, first.batch_start) and np.array_equal(part.batch_stop, first.batch_stop)):
+            raise InvalidArgumentError(f"parts[{index}]: other time batches than parts[0] (a part of another run)")
+        if part.params["path_range"][0] != parts[index - 1].params["path_range"][1]:
+            raise InvalidArgumentError(
+                f"parts[{index}]: path_range {tuple(part.params['path_range'])} does not continue parts[{index - 1}]'s "
+                f"{tuple(parts[index - 1].params['path_range'])} (give adjacent ranges in path order)")
+    join = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+    add = lambda name: sum(getattr(p, name) for p in parts[1:]) + getattr(first, name)  # noqa: E731
+    span = (first.params["path_range"][0], parts[-1].params["path_range"][1])
+    params = {**first.params, "n_paths": span[1] - span[0], "path_range": span,
+              "tile_paths": max(p.params["tile_paths"] for p in parts),
+              "workers": max(p.params["workers"] for p in parts)}
+    batches = (first.batch_start, first.batch_stop, add("batch_count"), add("batch_sum"), add("batch_sumsq"),
+               add("batch_collision"), add("batch_detachment"))
+    return _assembled(first.times, None if first.gaps is None else join("gaps"),
+                      tuple(join(name) for name in ("path_sum", "path_sumsq", "path_collision", "path_detachment")),
+                      (add("collision_crossings"), add("detachment_crossings")), batches, first.seed, params)
 
 
 def _check_time(plan, max_seconds):
@@ -792,7 +940,7 @@ class _Run:
     def _tile(self, chunk, t, interrupt, bar):
         """Run tile t; return None, or the step at which Ctrl-C stopped it."""
         p = self.plan
-        tile, consts = self.start(t), self.consts._replace(first_pair=jnp.int64(t * p.tile // 2))
+        tile, consts = self.start(t), self.consts._replace(first_pair=jnp.int64((p.first_path + t * p.tile) // 2))
         for c in range(p.n_chunks):
             if interrupt.pressed or self.failed:
                 return c * p.chunk
@@ -824,20 +972,26 @@ class _Run:
     def result(self, seed, params, d):
         p, totals = self.plan, self.totals
         s1, s2, cc, cdt, xc, xd = totals.path
-        start, stop, counts, b1, b2, bc, bd = totals.batch_table(self.dt)
-        count = float(counts.sum())
-        mean_dev = s1.sum(axis=0) / count
-        return SimulationResult(
-            times=None if not p.save_every else self.dt * p.save_every * np.arange(p.n_saved),
-            gaps=None if self.gaps is None else self.gaps + d,
-            gap_mean=d + mean_dev, gap_var=s2.sum(axis=0) / count - mean_dev**2,
-            collision_fraction=cc.sum(axis=0) / count, detachment_fraction=cdt.sum(axis=0) / count,
-            collision_crossings=xc.sum(axis=0), detachment_crossings=xd.sum(axis=0),
-            batch_start=start, batch_stop=stop, batch_count=counts,
-            batch_sum=b1, batch_sumsq=b2, batch_collision=bc, batch_detachment=bd,
-            path_sum=s1, path_sumsq=s2, path_collision=cc, path_detachment=cdt,
-            n_samples=int(count), seed=int(seed), params=params,
-        )
+        times = None if not p.save_every else self.dt * p.save_every * np.arange(p.n_saved)
+        return _assembled(times, None if self.gaps is None else self.gaps + d, (s1, s2, cc, cdt),
+                          (xc.sum(axis=0), xd.sum(axis=0)), totals.batch_table(self.dt), seed, params)
+
+
+def _assembled(times, gaps, path, crossings, batches, seed, params):
+    """A SimulationResult from per-path sums, the crossings, the batch table (start, stop, count, 4 sums)."""
+    s1, s2, cc, cdt = path
+    start, stop, counts, b1, b2, bc, bd = batches
+    count = float(counts.sum())
+    mean_dev = s1.sum(axis=0) / count
+    return SimulationResult(
+        times=times, gaps=gaps, gap_mean=params["d"] + mean_dev, gap_var=s2.sum(axis=0) / count - mean_dev**2,
+        collision_fraction=cc.sum(axis=0) / count, detachment_fraction=cdt.sum(axis=0) / count,
+        collision_crossings=crossings[0], detachment_crossings=crossings[1],
+        batch_start=start, batch_stop=stop, batch_count=counts,
+        batch_sum=b1, batch_sumsq=b2, batch_collision=bc, batch_detachment=bd,
+        path_sum=s1, path_sumsq=s2, path_collision=cc, path_detachment=cdt,
+        n_samples=int(count), seed=int(seed), params=params,
+    )
 
 
 def _initial_tiles(lap, x_hist, v_hist, d_vec, beta, plan, directed=False, lag=False):
@@ -884,7 +1038,7 @@ def _check_burn_in(burn_in, t_end):
 
 
 def _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batches, max_saved_bytes, max_seconds,
-                  validate=as_weights):
+                  validate=as_weights, run_paths=None, first_path=0):
     """The run's plan, after the saved-gaps, memory and time guards (nothing big is allocated yet)."""
     n = _vehicle_count(weights)
     if n is None or n < 2:
@@ -896,7 +1050,7 @@ def _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batche
             f"got save_every = {save_every} ({n_saved * n_paths * (n - 1) * 8} bytes); use a larger "
             "save_every or save_every=None (streaming statistics only)"
         )
-    plan = _plan_run(n, n_paths, m, n_steps, burn_steps, save_every, n_batches)
+    plan = _plan_run(n, n_paths, m, n_steps, burn_steps, save_every, n_batches, run_paths, first_path)
     _check_time(plan, max_seconds)
     return plan
 
@@ -910,7 +1064,7 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
              g=None, tau=None, d=None, c=None, a=None, h=None, burn_in=None,
              save_every=None, x0=None, v0=0.0, n_batches=20,
              check_stability=True, divergence_bound=None, max_saved_bytes=2**30,
-             progress=None, max_seconds=None, eta=0.0, pin=None):
+             progress=None, max_seconds=None, eta=0.0, pin=None, path_range=None):
     r"""Simulate the platoon ``eq: sys0`` by Euler--Maruyama on many paths at once.
 
     Parameters
@@ -980,6 +1134,13 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
         position, at rest (a float pins the leader only; gap statistics do not
         depend on the reference's speed), as in :func:`riskdesign.directed_sigma`:
         the matrix becomes :math:`L + \mathrm{diag}(p)`.  Directed route.
+    path_range : (int, int) or None, keyword-only
+        ``(first, stop)``: simulate only the paths ``first .. stop-1`` of the
+        ``n_paths``-path run (``first`` even, ``0 <= first < stop <=
+        n_paths``), with that run's noise and time batches, so that
+        :func:`merge_simulations` of parts covering ``0 .. n_paths-1`` is the
+        whole run (how ``riskdesign run --workers`` spreads one large Monte
+        Carlo run).  None (default): every path.
 
     Returns
     -------
@@ -1082,6 +1243,7 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     n_paths, n_batches = check_integer(n_paths, "n_paths", low=1), check_integer(n_batches, "n_batches", low=1)
     seed = check_seed(seed)
     save_every = None if save_every is None else check_integer(save_every, "save_every", low=1)
+    first_path, stop_path = _check_path_range(path_range, n_paths)
     bound = None if divergence_bound is None else check_scalar(divergence_bound, "divergence_bound", ">0")
     max_saved = check_scalar(max_saved_bytes, "max_saved_bytes", ">0")
     max_seconds = _check_max_seconds(max_seconds)
@@ -1089,10 +1251,12 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     n_steps = max(1, math.ceil(t_end / dt - _STEP_TOL * t_end / dt))
     burn_in = _check_burn_in(burn_in, t_end)
     burn_steps = min(int(math.ceil(burn_in / dt - _STEP_TOL)), n_steps - 1)
-    plan = _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batches, max_saved, max_seconds,
-                         validate=as_directed_weights if directed else as_weights)
+    plan = _plan_checked(weights, stop_path - first_path, m, n_steps, burn_steps, save_every, n_batches, max_saved,
+                         max_seconds, validate=as_directed_weights if directed else as_weights,
+                         run_paths=n_paths, first_path=first_path)
     show_progress = _show_progress(progress, plan)
-    return _simulate_planned(weights, plan, dict(g=g, tau=tau, beta=beta, d=d, c=c, a=a, h=h, dt=dt, pin=pin), seed,
+    return _simulate_planned(weights, plan, dict(g=g, tau=tau, beta=beta, d=d, c=c, a=a, h=h, dt=dt, pin=pin,
+                                                 run_paths=n_paths), seed,
                              x0, v0, check_stability, bound, show_progress, model)
 
 
@@ -1135,14 +1299,16 @@ def _simulate_interruptible(weights, plan, par, seed, x0, v0, check_stability, b
                     jnp.int64(plan.burn_steps), jnp.int64(plan.n_steps), jnp.asarray(noise_key(seed)), jnp.int64(0),
                     None if inv_eta is None else inv_eta())
     run = _Run(plan, start, consts, dt, bound, unstable, per_vehicle_beta=per_vehicle, lag=lag)
+    run_paths = par.get("run_paths", plan.n_paths)
     run.execute(show_progress, interrupt)
     extra = {} if model is None else dict(directed=True, eta=0.0 if eta is None else eta, pin=model.pin,
                                           beta=beta if per_vehicle else float(beta))
     params = dict(weights=weight_matrix, **{k: par[k] for k in ("g", "tau", "beta", "d", "dt")},
                   t_end=plan.n_steps * dt, n_paths=plan.n_paths, burn_in=plan.burn_steps * dt,
+                  path_range=(plan.first_path, plan.first_path + plan.n_paths), run_paths=run_paths,
                   save_every=plan.save_every, c=par["c"], a=par["a"], h=par["h"], delay_steps=m,
                   n_steps=plan.n_steps, batch_steps=plan.chunk * plan.chunks_per_batch,
-                  n_batches=len(run.totals.batches), x0=x_hist, v0=v_hist, tile_paths=plan.tile,
+                  n_batches=len(run.totals.batch_table(dt)[0]), x0=x_hist, v0=v_hist, tile_paths=plan.tile,
                   chunk_steps=plan.chunk, workers=plan.workers, noise="philox4x32-10 + box-muller (paths in pairs)")
     params.update(extra)
     return run.result(seed, params, d)

@@ -13,9 +13,25 @@ import riskdesign as rd
 from riskdesign.app.config import (collision_of, constraints_of, detachment_of, objective_of, options_of,
                                    platoon_of)
 from riskdesign.app.kinds.evaluate import evaluate_design, write_design_outputs
-from riskdesign.app.runner import allowed_mask, build_graph, write_csv, write_json
+from riskdesign.app.run_folder import count_units, fingerprint, unit_map
+from riskdesign.app.runner import allowed_mask, build_graph, progress_bar, write_csv, write_json
 
-__all__ = ["run", "design_arguments"]
+__all__ = ["run", "design_arguments", "finished_units"]
+
+#: file names of the finished multistart solves in ``points/``
+_START_PREFIX = "start"
+
+
+def finished_units(config, out_dir) -> tuple:
+    """(finished, total, noun) of the multistart solves, for the interrupted-run message."""
+    total = config["design"]["n_starts"]
+    return min(count_units(out_dir, f"{_START_PREFIX}_*.json"), total), total, "multistart solves"
+
+
+def _start_key(config) -> str:
+    """What a saved start solve depends on: the config without the runtime-only progress flag."""
+    design = {k: v for k, v in config["design"].items() if k != "progress"}
+    return fingerprint({**config, "design": design})
 
 
 def design_arguments(config, start) -> dict:
@@ -28,13 +44,19 @@ def design_arguments(config, start) -> dict:
 def run(config, out_dir, *, quiet=False, pool=None) -> dict:
     """Design from the configured start; write the start and the designed graph.
 
-    The ``design.n_starts`` solves run on ``pool`` (``--workers`` / ``--scheduler``), same result.
+    The ``design.n_starts`` solves run on ``pool`` (``--workers`` / ``--scheduler``), same result; each
+    is kept in ``out_dir/points/start_<i>.json`` as soon as it finishes, so ``--resume`` after a kill
+    solves only the others.
     """
     from riskdesign.app import plotting
 
     start = build_graph(config)
-    starts_on = None if pool is None or pool.execution.embedded else pool.map_in_order
-    result = rd.optimize(start, **design_arguments(config, start), map_starts=starts_on)
+    n_starts = config["design"]["n_starts"]
+    # every start's solve is saved as it finishes (points/start_<i>.json): a killed run resumes with them
+    with progress_bar(n_starts, desc="optimize", unit="start", quiet=quiet or n_starts < 2) as bar:
+        starts_on = unit_map(out_dir, _START_PREFIX, _start_key(config), pool=pool, progress=bar,
+                             what="multistart solves", label_of=lambda s: s[0])
+        result = rd.optimize(start, **design_arguments(config, start), map_starts=starts_on)
     before = evaluate_design(start, config["platoon"]["beta"], config)
     after = evaluate_design(result.weights, result.beta, config)
     write_design_outputs(out_dir, "start", before, config)

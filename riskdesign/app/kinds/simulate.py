@@ -36,7 +36,8 @@ from riskdesign.app.config import Field
 from riskdesign.app.runner import build_graph
 
 __all__ = ["run", "check", "SECTIONS", "settings", "example1_weights", "figure_simulation1", "validation_table",
-           "validation_row", "dt_convergence", "finished_units"]
+           "validation_row", "validation_part", "validation_units", "comparison_row", "dt_convergence",
+           "finished_units"]
 
 F = Field
 _POS = dict(low=0.0, low_open=True)
@@ -47,6 +48,9 @@ SIMULATION = {
     "t_figure": F("float", default=100.0, **_POS),
     "dt_figure": F("float", default=0.001, **_POS),
     "n_paths": F("int", default=256, low=2),
+    "paths_per_unit": F("int", default=4096, low=2,
+                        doc="largest unit of work of a validation run: more paths are split into path ranges "
+                            "(run on --workers / --scheduler side by side, kept one by one, merged exactly)"),
     "t_end": F("float", default=400.0, **_POS),
     "burn_in": F("float", default=20.0, low=0.0),
     "dt": F("float", default=0.01, **_POS),
@@ -59,7 +63,7 @@ SECTIONS = {"simulation": (SIMULATION, False)}
 DEFAULTS = dict(n=10, graph_p=0.7, graph_seed=0, d=1.0, beta=1 / 3, g=2.0, eps=0.01,
                 r_tau0=[1.0, 1.9, 5.0], r_delay=[1.0, 1.74, 1.84], tau=0.07,
                 t_figure=100.0, dt_figure=0.001, seed=0, unit_graph=None,
-                validation=dict(n_paths=256, t_end=400.0, burn_in=20.0, dt=0.01),
+                validation=dict(n_paths=256, t_end=400.0, burn_in=20.0, dt=0.01, paths_per_unit=4096),
                 dt_list=[0.035, 0.0175, 0.00875, 0.004375, 0.0021875, 0.00109375], coarse_dt=0.035, run_validation=True)
 
 
@@ -91,7 +95,8 @@ def settings(config: dict) -> dict:
         cfg["unit_graph"] = build_graph(config)
     for key in ("r_tau0", "r_delay", "t_figure", "dt_figure", "dt_list", "coarse_dt"):
         cfg[key] = sim.get(key, cfg[key])
-    cfg["validation"] = {k: sim.get(k, cfg["validation"][k]) for k in ("n_paths", "t_end", "burn_in", "dt")}
+    cfg["validation"] = {k: sim.get(k, cfg["validation"][k])
+                         for k in ("n_paths", "t_end", "burn_in", "dt", "paths_per_unit")}
     cfg["run_validation"] = sim.get("validation", True)
     return cfg
 
@@ -154,33 +159,71 @@ def _validation_configs(cfg):
 
 
 def validation_row(cfg, item) -> dict:
-    """One Monte Carlo batch (a unit of work): simulate one validation configuration, compare with both theories.
+    """One validation configuration in one piece: simulate all its paths, compare with both theories.
 
-    ``item`` is (index, name) of :func:`_validation_configs`; the batch's seed
-    is :func:`~riskdesign.app.execution.task_seed` of the config's seed and
-    the batch's name, wherever it runs (``seed + index`` made the streams of
-    neighbouring config seeds overlap: seed 0's batch 1 was seed 1's batch 0).
+    ``item`` is (index, name) of :func:`_validation_configs`; see
+    :func:`validation_part` (this is its one-part case) and :func:`comparison_row`.
     """
-    import scipy.stats
+    index, name = item
+    part = validation_part(cfg, (index, name, 0, cfg["validation"]["n_paths"]))
+    return comparison_row(cfg, name, [part])
 
+
+def _batch_seed(cfg, name) -> int:
+    """The configuration's noise seed: from the config's seed and its name, wherever it runs.
+
+    (``seed + index`` made the streams of neighbouring config seeds overlap: seed 0's
+    configuration 1 was seed 1's configuration 0.)
+    """
     from riskdesign.app.execution import task_seed
 
-    index, name = item
-    batch_seed = task_seed(cfg["seed"], f"monte carlo batch {name}")
+    return task_seed(cfg["seed"], f"monte carlo batch {name}")
+
+
+def _simulate_arguments(cfg, name) -> tuple:
+    """(weights, simulate keywords, σ of Theorem 2, σ of the discrete recursion) of one configuration."""
     w, g, tau, beta, dt = _validation_configs(cfg)[name]
     v = cfg["validation"]
     theory = np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta))
     disc = rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=dt)
+    kwargs = dict(g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=dt, n_paths=v["n_paths"],
+                  seed=_batch_seed(cfg, name), burn_in=v["burn_in"], c=1.0 / (1 - 1.6 * float(np.median(disc))))
+    return w, kwargs, theory, disc
+
+
+def validation_part(cfg, item) -> dict:
+    """One Monte Carlo unit of work: paths ``first .. stop-1`` of one validation configuration.
+
+    ``item`` is (index, name, first, stop).  Returns a JSON-safe record: the
+    configuration, its seed, the range, the part's
+    :meth:`~riskdesign.SimulationResult.to_dict` and its seconds.  The paths
+    of a configuration depend only on its seed and their numbers, so the
+    parts merge (:func:`riskdesign.merge_simulations`) into the one-piece run.
+    """
+    _, name, first, stop = item
+    w, kwargs, _, _ = _simulate_arguments(cfg, name)
     t0 = time.perf_counter()
-    res = rd.simulate(w, g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=dt,
-                      n_paths=v["n_paths"], seed=batch_seed, burn_in=v["burn_in"],
-                      c=1.0 / (1 - 1.6 * float(np.median(disc))))
-    took = time.perf_counter() - t0
+    res = rd.simulate(w, **kwargs, path_range=(first, stop))
+    return dict(config=name, seed=kwargs["seed"], path_range=[first, stop], result=res.to_dict(),
+                seconds=time.perf_counter() - t0)
+
+
+def comparison_row(cfg, name, parts) -> dict:
+    """The validation table's row of configuration ``name`` from its parts (records of :func:`validation_part`).
+
+    Columns: config, dt, max |emp/theory - 1|, max |emp/discrete - 1|, CI
+    coverage counts (99 % batch-means or path intervals), seconds (summed
+    over the parts), seed.
+    """
+    import scipy.stats
+
+    _, kwargs, theory, disc = _simulate_arguments(cfg, name)
+    res = rd.merge_simulations([rd.SimulationResult.from_dict(p["result"]) for p in parts])
     est = rd.empirical_sigma(res, level=0.99)
     frac = rd.empirical_fraction(res, event="collision", level=0.99)
     p_gauss = scipy.stats.norm.cdf((cfg["d"] / res.params["c"] - cfg["d"]) / disc)
     return dict(
-        config=name, dt=dt, sigma_range=[float(theory.min()), float(theory.max())],
+        config=name, dt=kwargs["dt"], sigma_range=[float(theory.min()), float(theory.max())],
         rel_err_theory=float(np.max(np.abs(est.estimate / theory - 1))),
         rel_err_discrete=float(np.max(np.abs(est.estimate / disc - 1))),
         bias_discrete=float(np.max(np.abs(disc / theory - 1))),
@@ -189,29 +232,52 @@ def validation_row(cfg, item) -> dict:
         in_ci_discrete=int(np.sum((est.lower <= disc) & (disc <= est.upper))),
         frac_in_ci=int(np.sum((frac.lower <= p_gauss) & (p_gauss <= frac.upper))),
         p_collision=[float(p_gauss.min()), float(p_gauss.max())],
-        gaps=len(theory), seconds=took, seed=batch_seed)
+        gaps=len(theory), seconds=sum(p["seconds"] for p in parts), seed=kwargs["seed"],
+        paths=res.params["n_paths"], units=len(parts))
+
+
+def validation_units(cfg) -> list:
+    """The Monte Carlo units: each configuration's paths in ranges of at most ``paths_per_unit`` (even starts).
+
+    Names ``mc_<i>`` (one range) or ``mc_<i>_<j>``; keys from the settings, the configuration and the range.
+    """
+    from riskdesign.app.run_folder import Unit, fingerprint
+
+    v = cfg["validation"]
+    size = max(2, v["paths_per_unit"] - v["paths_per_unit"] % 2)
+    base = fingerprint(cfg)
+    units = []
+    for i, name in enumerate(_validation_configs(cfg)):
+        ranges = [(first, min(first + size, v["n_paths"])) for first in range(0, v["n_paths"], size)]
+        for j, (first, stop) in enumerate(ranges):
+            unit = f"mc_{i:02d}" if len(ranges) == 1 else f"mc_{i:02d}_{j:04d}"
+            key = fingerprint({"config": base, "batch": name, "paths": [first, stop]})
+            units.append(Unit(unit, key, (i, name, first, stop), label=f"{name} paths {first}-{stop - 1}"))
+    return units
 
 
 def validation_table(cfg, *, out_dir=None, pool=None):
-    """Rows: config, dt, max |emp/theory - 1|, max |emp/discrete - 1|, CI coverage counts, seconds, seed.
+    """Rows of :func:`comparison_row`, one per validation configuration.
 
-    Each configuration is one Monte Carlo batch (:func:`validation_row`), run
-    on ``pool`` (default: in this process); with ``out_dir`` every finished
-    batch is kept in ``out_dir/points/mc_<i>.json`` (resumable).
+    The units (:func:`validation_units`: path ranges of each configuration)
+    run on ``pool`` (default: in this process); with ``out_dir`` every
+    finished unit is kept in ``out_dir/points/mc_<i>[_<j>].json``
+    (resumable), and the rows are computed from the merged parts.
     """
     import functools
 
     from riskdesign.app.execution import Pool
-    from riskdesign.app.run_folder import Unit, fingerprint, run_units
+    from riskdesign.app.run_folder import run_units
 
-    items = list(enumerate(_validation_configs(cfg)))
-    work = functools.partial(validation_row, cfg)
+    units = validation_units(cfg)
+    work = functools.partial(validation_part, cfg)
     if out_dir is None:
         with Pool() as own:
-            return (pool or own).map_in_order(work, items)
-    base = fingerprint(cfg)
-    units = [Unit(f"mc_{i:02d}", fingerprint({"config": base, "batch": name}), (i, name)) for i, name in items]
-    return run_units(out_dir, units, work, pool=pool, what="Monte Carlo batches")
+            parts = (pool or own).map_in_order(work, [u.argument for u in units])
+    else:
+        parts = run_units(out_dir, units, work, pool=pool, what="Monte Carlo units")
+    names = list(dict.fromkeys(p["config"] for p in parts))
+    return [comparison_row(cfg, name, [p for p in parts if p["config"] == name]) for name in names]
 
 
 def dt_convergence(cfg):
@@ -244,17 +310,18 @@ def dt_convergence(cfg):
 
 
 def finished_units(config, out_dir) -> tuple:
-    """(finished Monte Carlo batches on disk, batches of the validation, noun) for the interruption message."""
+    """(finished Monte Carlo units on disk, units of the validation, noun) for the interruption message."""
     from riskdesign.app.run_folder import count_units
 
-    total = len(_validation_configs(settings(config)))
-    return min(count_units(out_dir, "mc_*.json"), total), total, "Monte Carlo batches"
+    total = len(validation_units(settings(config)))
+    return min(count_units(out_dir, "mc_*.json"), total), total, "Monte Carlo units"
 
 
 def run(config: dict, out_dir, *, quiet: bool = False, pool=None) -> dict:
     """Run the ``simulate`` experiment on a validated config; write figure, tables and claims to ``out_dir``.
 
-    The validation's Monte Carlo batches run on ``pool`` (``--workers`` /
+    The validation's Monte Carlo units (path ranges of its configurations, at most
+    ``simulation.paths_per_unit`` paths each) run on ``pool`` (``--workers`` /
     ``--scheduler``) and are kept in ``out_dir/points`` as they finish.
     """
     cfg = settings(config)

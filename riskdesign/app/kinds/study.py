@@ -140,6 +140,7 @@ def study_point(config, point: dict) -> dict:
     if chain is not None:
         record["frontier"] = {"mu": list(map(float, chain.values)), "xi": chain.xi.tolist(),
                               "max_risk": chain.max_risk.tolist(), "risk_name": chain.risk_name,
+                              "max_sigma": np.max(chain.sigma, axis=1).tolist(),
                               "converged": chain.converged.tolist()}
     return record
 
@@ -191,7 +192,67 @@ def run(config, out_dir, *, quiet=False, pool=None) -> dict:
         from riskdesign.app import plotting
 
         plotting.save_figure(plot_study(points, config), out_dir / "study.png")
+        if any("frontier" in p for p in points):
+            plotting.save_figure(plot_study_frontiers(points, config), out_dir / "study_frontier.png")
     return summary
+
+
+def plot_study_frontiers(points, config):
+    """Each point's trade-off chain: max σ against Ξ from its design (μ = 0) through ``study.frontier``.
+
+    One panel per delay, one colour per family, darker for larger n; the
+    design is the marker at the chain's start.  Max σ, not the collision
+    risk, because the risk is infinite wherever σ exceeds its validity limit
+    (long paths); points that are still infinite are left out and counted in
+    the title.  Records without ``max_sigma`` in their chain (written before
+    it was recorded) use the chain's ``max_risk``.
+    """
+    from matplotlib import colormaps
+
+    from riskdesign.app import plotting
+
+    taus = sorted({p["tau"] for p in points})
+    axes = np.atleast_1d(plotting.new_axes((4.0 * len(taus), 3.6), ncols=len(taus))).ravel()
+    fig = axes[0].figure
+    maps = dict(zip(config["study"]["family"], ("Blues", "Oranges", "Greens", "Purples", "Greys")))
+    ns = sorted({p["n"] for p in points})
+    shade = {n: 0.45 + 0.5 * i / max(1, len(ns) - 1) for i, n in enumerate(ns)}
+    for ax, tau in zip(axes, taus):
+        dropped = 0
+        for p in sorted((p for p in points if p["tau"] == tau and "frontier" in p), key=lambda p: p["n"]):
+            chain = p["frontier"]
+            xi = np.array([p["xi"], *chain["xi"]], dtype=float)
+            if "max_sigma" in chain or chain["risk_name"] == "sigma":
+                risk = np.array([p["max_sigma"], *chain.get("max_sigma", chain["max_risk"])], dtype=float)
+            else:
+                start = p["max_collision_risk"]
+                risk = np.array([np.inf if start is None else start, *chain["max_risk"]], dtype=float)
+            finite = np.isfinite(xi) & np.isfinite(risk)
+            dropped += int((~finite).sum())
+            colour = colormaps[maps.get(p["family"], "Greys")](shade[p["n"]])
+            ax.plot(xi[finite], risk[finite], "-", color=colour, lw=1.0)
+            ax.plot(xi[:1][finite[:1]], risk[:1][finite[:1]], "o", color=colour, ms=3.5)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(plotting.LABELS["xi"])
+        ax.set_title(f"τ = {tau:g} s" + (f" ({dropped} with ∞ risk not drawn)" if dropped else ""),
+                     fontsize=9)
+    chains = [p["frontier"] for p in points if "frontier" in p]
+    sigma = all("max_sigma" in c or c["risk_name"] == "sigma" for c in chains)
+    axes[0].set_ylabel(r"max gap std $\max_i\sigma_i$ [m]" if sigma else
+                       r"max collision risk $\max_i\mathcal{R}^{C,i}_{\varepsilon}$ [–]")
+    handles = [_legend_line(colormaps[maps.get(f, "Greys")](0.8), f) for f in config["study"]["family"]]
+    axes[0].legend(handles=handles, title="links", fontsize=8)
+    fig.suptitle(f"trade-off per study point: design (dot) and μ = {', '.join(f'{m:g}' for m in config['study']['frontier'])}"
+                 f"\ndarker: larger n ({', '.join(str(n) for n in ns)})", fontsize=9)
+    return axes[0]
+
+
+def _legend_line(colour, label):
+    """A legend handle: a line of ``colour`` named ``label``."""
+    from matplotlib.lines import Line2D
+
+    return Line2D([], [], color=colour, label=label)
 
 
 def plot_study(points, config):
