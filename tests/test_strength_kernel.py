@@ -8,6 +8,7 @@ of the suite let survive.
 from __future__ import annotations
 
 import csv
+import functools
 import math
 import pathlib
 
@@ -110,3 +111,173 @@ def test_mode_variance_with_delay_matches_mpmath(lam, beta, tau):
     # above the 1e-6 switch the exact tau^3 f / (2 pi) is used (the Taylor series is wrong there)
     reference = _variance_by_quadrature(lam, beta, tau, dps=30)
     assert float(rd.mode_variance(lam, beta, tau)) == pytest.approx(reference, rel=1e-10)
+
+
+# ---------------------------------------------------------------------------------------------------
+# kernel/stability.py
+#
+# Reference: the curved boundary of S is where the normalised characteristic function
+# Delta(z) = z^2 + s1 (s2 + z) e^{-z} (tau = 1; paper, proof of Theorem 1) has a root pair +-i w,
+# 0 < w < pi/2.  Both unknowns (w and the other coordinate) are found by mpmath.findroot on the
+# real and imaginary parts of Delta(i w) = 0; derivatives by mpmath.diff of that solve (60 digits,
+# central differences with a step 1e-15 of the distance to the nearest end).  Every test name has
+# "stability" in it (tools/cosmic-ray/kernel_stability.toml selects them with -k stability).
+
+def _stability_delta_on_axis(s1, s2, w):
+    d = -w**2 + s1 * (s2 + 1j * w) * mp.exp(-1j * w)
+    return mp.re(d), mp.im(d)
+
+
+def _stability_s2_on_boundary(s1):
+    """The s2 at which Delta has roots +-i w, 0 < w < pi/2, for this s1 (current mp precision)."""
+    s1 = mp.mpf(s1)
+    w0 = mp.sqrt(s1) if s1 < 1 else mp.mpf(1.4)   # start: w^2 ~ s1 for small s1
+    w, s2 = mp.findroot(lambda w, b: _stability_delta_on_axis(s1, b, w), (w0, mp.cos(w0)))
+    assert 0 < w < mp.pi / 2
+    return s2
+
+
+def _stability_s1_on_boundary(s2):
+    """The s1 at which Delta has roots +-i w, 0 < w < pi/2, for this s2 (current mp precision)."""
+    s2 = mp.mpf(s2)
+    w0 = mp.sqrt(3 * (1 - s2)) if s2 > 0.5 else mp.pi / 2 - 2 * s2 / mp.pi
+    w, s1 = mp.findroot(lambda w, c: _stability_delta_on_axis(c, s2, w), (w0, w0 * mp.sin(w0)))
+    assert 0 < w < mp.pi / 2
+    return s1
+
+
+@functools.lru_cache(maxsize=None)
+def _stability_reference(fun, x, end, order=2):
+    """[fun(x), fun'(x), ..., fun^(order)(x)] as floats, by mpmath at 60 digits (end: the domain's upper end)."""
+    with mp.workdps(60):
+        x = mp.mpf(x)
+        h = min(x, end - x) * mp.mpf(10) ** -15
+        return [float(fun(x))] + [float(mp.diff(fun, x, k, h=h)) for k in range(1, order + 1)]
+
+
+def _stability_value_and_derivatives(fun):
+    first = jax.grad(fun)
+    return jax.jit(jax.vmap(lambda x: (fun(x), first(x), jax.grad(first)(x))))
+
+
+# s1 = 1e-4 ... 2.4e-3: a < 0.05; s2 = 0.9992 ... 1 - 1e-6: a < 0.05 (the Taylor branches)
+_STABILITY_S1 = [1e-4, 1e-3, 2.4e-3, 2.6e-3, 0.1, 0.5, 1.0, 1.3, 1.5, 1.57]
+_STABILITY_S2 = [1e-12, 1e-6, 0.01, 0.3, 0.5, 0.9, 0.999, 0.9992, 0.9995, 1 - 1e-6]
+
+
+def test_stability_boundary_s2_and_its_derivatives_match_characteristic_roots():
+    # max_stable_s2 is the s2 of the imaginary-axis crossing; second derivatives lose ~1e-8 at
+    # s1 = 1e-4 (a / tan a cancels in its derivatives), hence the looser second tolerance there
+    ref = np.array([_stability_reference(_stability_s2_on_boundary, s, math.pi / 2) for s in _STABILITY_S1])
+    got = np.array(_stability_value_and_derivatives(rd.max_stable_s2)(np.array(_STABILITY_S1))).T
+    np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=2e-14, atol=2e-16)   # s2(1.57) = 1.2e-3 (1e-16 abs)
+    np.testing.assert_allclose(got[:, 1], ref[:, 1], rtol=1e-11, atol=0)
+    np.testing.assert_allclose(got[:, 2], ref[:, 2], rtol=1e-7, atol=0)
+    np.testing.assert_allclose(got[4:, 2], ref[4:, 2], rtol=1e-12, atol=0)
+
+
+def test_stability_boundary_s1_and_its_derivatives_match_characteristic_roots():
+    ref = np.array([_stability_reference(_stability_s1_on_boundary, s, 1.0) for s in _STABILITY_S2])
+    got = np.array(_stability_value_and_derivatives(rd.max_stable_s1)(np.array(_STABILITY_S2))).T
+    np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=2e-14, atol=0)
+    np.testing.assert_allclose(got[:, 1], ref[:, 1], rtol=1e-13, atol=0)
+    np.testing.assert_allclose(got[:, 2], ref[:, 2], rtol=1e-9, atol=0)
+
+
+def test_stability_max_stable_s1_derivatives_match_characteristic_roots():
+    # value, slope and curvature of the boundary from one solve (the design layer's stability constraint)
+    from riskdesign.kernel.stability import max_stable_s1_derivatives
+
+    ref = np.array([_stability_reference(_stability_s1_on_boundary, s, 1.0) for s in _STABILITY_S2])
+    got = np.array(max_stable_s1_derivatives(np.array(_STABILITY_S2))).T
+    np.testing.assert_allclose(got[:, 0], ref[:, 0], rtol=2e-14, atol=0)
+    np.testing.assert_allclose(got[:, 1], ref[:, 1], rtol=1e-13, atol=0)
+    np.testing.assert_allclose(got[:, 2], ref[:, 2], rtol=1e-9, atol=0)
+
+
+def test_stability_functions_flat_beyond_the_ends():
+    # documented constants outside (0, pi/2) and (0, 1) carry a zero derivative (the solves' custom
+    # JVP rules do not see the clipping, so a wrong "inside" mask would leak -3 = ds1/ds2 at s2 -> 1)
+    s2 = np.array([1.0, 1.2, 1.5, 3.0, 0.0, -0.5])
+    value, first, second = _stability_value_and_derivatives(rd.max_stable_s1)(s2)
+    np.testing.assert_array_equal(np.asarray(value), [0.0] * 4 + [math.pi / 2] * 2)
+    np.testing.assert_array_equal(np.asarray(first), 0.0)
+    np.testing.assert_array_equal(np.asarray(second), 0.0)
+    s1 = np.array([math.pi / 2, 1.6, 2.0, 10.0, 0.0, -1.0])
+    value, first, second = _stability_value_and_derivatives(rd.max_stable_s2)(s1)
+    np.testing.assert_array_equal(np.asarray(value), 0.0)
+    np.testing.assert_array_equal(np.asarray(first), 0.0)
+    np.testing.assert_array_equal(np.asarray(second), 0.0)
+    assert np.isnan(float(rd.max_stable_s1(math.nan))) and np.isnan(float(rd.max_stable_s2(math.nan)))
+
+
+def test_stability_boundary_derivatives_at_s2_one_are_the_limits():
+    # near s2 = 1: a^2 = 3u - 3u^2/5 + ..., s1 = a sin a = 3u - 21u^2/10 + ... (u = 1 - s2, from the
+    # series of a cot a and a sin a), so s1 -> 0 and ds1/ds2 -> -3 at s2 = 1 and beyond (the input is
+    # clipped to just below 1: the design layer may evaluate the constraint there; finite, not NaN).
+    # The curvature there is finite but not -21/5 (see the xfail below).
+    from riskdesign.kernel.stability import max_stable_s1_derivatives
+
+    value, slope, curvature = (np.asarray(x) for x in max_stable_s1_derivatives(np.array([1.0, 1.5])))
+    np.testing.assert_allclose(value, 0.0, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(slope, -3.0, rtol=1e-12)
+    assert np.isfinite(curvature).all()
+
+
+@pytest.mark.xfail(strict=True, reason="known limitation: the curvature's AD quotient cancels as a -> 0 "
+                   "(relative error ~ 1e-16 / (1 - s2)): -4.26 at s2 = 1 - 1e-14, -0.0 at 1 - 2^-53")
+def test_stability_curvature_close_to_s2_one():
+    from riskdesign.kernel.stability import max_stable_s1_derivatives
+
+    ref = _stability_reference(_stability_s1_on_boundary, 1 - 1e-14, 1.0)
+    assert float(max_stable_s1_derivatives(1 - 1e-14)[2]) == pytest.approx(ref[2], rel=1e-6)
+
+
+_STABILITY_MARGIN_POINTS = [(1.0, 0.5), (0.2, 0.9995), (1.5, 1e-6), (0.001, 0.3), (1.2, 0.5)]
+
+
+def test_stability_margin_and_its_gradient_match_characteristic_roots():
+    # inside the quadrant: margin = s1_boundary(s2) - s1, gradient (-1, s1_boundary'(s2))
+    s1, s2 = (np.array(c) for c in zip(*_STABILITY_MARGIN_POINTS))
+    ref = np.array([_stability_reference(_stability_s1_on_boundary, b, 1.0, order=1) for b in s2])
+    margin = jax.jit(jax.vmap(jax.value_and_grad(rd.stability_margin, argnums=(0, 1))))
+    value, (d1, d2) = margin(s1, s2)
+    np.testing.assert_allclose(np.asarray(value), ref[:, 0] - s1, rtol=1e-13, atol=1e-16)
+    np.testing.assert_array_equal(np.asarray(d1), -1.0)
+    np.testing.assert_allclose(np.asarray(d2), ref[:, 1], rtol=1e-12)
+
+
+def test_stability_margin_off_the_quadrant_value_and_gradient():
+    # s2 >= 1: -s1 (gradient (-1, 0)); s1 <= 0 or s2 <= 0: min(s1, s2) (gradient of the smaller one)
+    s1 = np.array([0.5, 0.5, -0.3, 0.4, -0.2, 0.0])
+    s2 = np.array([1.0, 1.5, 0.5, -0.1, -0.4, 0.7])
+    margin = jax.jit(jax.vmap(jax.value_and_grad(rd.stability_margin, argnums=(0, 1))))
+    value, (d1, d2) = margin(s1, s2)
+    np.testing.assert_array_equal(np.asarray(value), [-0.5, -0.5, -0.3, -0.1, -0.4, 0.0])
+    np.testing.assert_array_equal(np.asarray(d1), [-1.0, -1.0, 1.0, 0.0, 0.0, 1.0])
+    np.testing.assert_array_equal(np.asarray(d2), [0.0, 0.0, 0.0, 1.0, 1.0, 0.0])
+    assert np.isnan(np.asarray(rd.stability_margin([math.nan, 0.5], [0.5, math.nan]))).all()
+
+
+def test_stability_membership_on_either_side_of_the_characteristic_boundary():
+    # 1e-12 (relative) inside / outside the crossing curve, also on the series branch and near pi/2
+    s2 = np.array([1e-12, 0.01, 0.5, 0.9, 0.9995, 1 - 1e-6])
+    with mp.workdps(40):
+        edge = np.array([float(_stability_s1_on_boundary(b)) for b in s2])
+    assert np.asarray(rd.in_stability_region(edge * (1 - 1e-12), s2)).all()
+    assert not np.asarray(rd.in_stability_region(edge * (1 + 1e-12), s2)).any()
+    assert rd.in_stability_region([0.0, 0.5, 0.5, math.nan], [0.5, 0.0, 1.0, 0.5]).tolist() == [False] * 4
+
+
+@pytest.mark.parametrize("power", [0, 1, 3])
+def test_stability_delay_power_times_value_and_gradient(power):
+    # tau^p v and its gradient (p tau^(p-1) v, tau^p); +inf stays +inf with zero gradient
+    from riskdesign.kernel.stability import delay_power_times
+
+    fun = jax.value_and_grad(lambda t, v: delay_power_times(t, v, power), argnums=(0, 1))
+    value, (dt, dv) = fun(0.7, 2.5)
+    assert float(value) == pytest.approx(0.7**power * 2.5, rel=1e-15)
+    assert float(dt) == pytest.approx(power * 0.7 ** (power - 1) * 2.5, rel=1e-15)
+    assert float(dv) == pytest.approx(0.7**power, rel=1e-15)
+    value, (dt, dv) = fun(0.7, math.inf)
+    assert float(value) == math.inf and float(dt) == 0.0   # d/dv is 1 (the value itself is returned)
