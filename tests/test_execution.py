@@ -487,6 +487,23 @@ def test_multistart_solves_are_kept_and_a_resumed_run_solves_only_the_others(tmp
     assert resumed["objective"] == first["objective"]
 
 
+def test_the_schedulers_lost_task_error_of_riskdesign_units_is_not_repeated(pool):
+    """The run names a unit whose workers all died itself; Dask's raw ERROR line is dropped, others kept."""
+    import logging
+
+    logger = logging.getLogger("distributed.scheduler")
+    assert any(isinstance(f, ex._LostTaskFilter) for f in logger.filters)  # attached with the local cluster
+
+    def passes(message, *args):
+        record = logging.LogRecord("distributed.scheduler", logging.ERROR, __file__, 1, message, args, None)
+        return all(f.filter(record) for f in logger.filters)
+
+    lost = "Task %s marked as failed because %d workers died while trying to run it"
+    assert not passes(lost, "riskdesign-0a1b2c3d-2", 4)
+    assert passes(lost, "someone-elses-task", 4)  # a user's own tasks on a shared cluster: still logged
+    assert passes("Unexpected worker failure")
+
+
 def test_map_in_order_names_failed_tasks():
     with ex.Pool() as serial:
         assert serial.map_in_order(_square, [3, 1]) == [9, 1]

@@ -351,6 +351,25 @@ def _workers_ignore_sigint() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
 
 
+class _LostTaskFilter(logging.Filter):
+    """Drops the local scheduler's "marked as failed because N workers died" error of riskdesign's tasks.
+
+    The run names the unit and its error itself (one line when it fails, and in
+    the summary); Dask's line repeats it raw, after the progress bar.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        return not (message.startswith("Task riskdesign-") and "workers died while trying to run it" in message)
+
+
+def _quiet_lost_task_log() -> None:
+    """Attach :class:`_LostTaskFilter` to the scheduler's logger of a local cluster (once)."""
+    logger = logging.getLogger("distributed.scheduler")
+    if not any(isinstance(f, _LostTaskFilter) for f in logger.filters):
+        logger.addFilter(_LostTaskFilter())
+
+
 class Pool:
     """Runs units of work for one run; a context manager that stops what it started.
 
@@ -470,6 +489,7 @@ class Pool:
                     "a script that runs riskdesign on workers must guard its entry point with "
                     "if __name__ == '__main__': (the workers are spawned and import it again)") from None
             self._client = Client(self._cluster, set_as_default=False)
+            _quiet_lost_task_log()
         return self._client
 
     def _worker_cpus(self) -> tuple:

@@ -728,7 +728,7 @@ def merge_simulations(parts) -> SimulationResult:
         and fractions exactly (each path sees the same noise and the same
         operations), sums, means and variances to rounding (a narrow tile's
         matrix products may round differently, and batch sums are added in
-        another order: measured at most 4e-15 relative).
+        another order: measured within 2e-14 of each array's largest entry).
 
     Raises
     ------

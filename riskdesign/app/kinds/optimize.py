@@ -45,14 +45,14 @@ def run(config, out_dir, *, quiet=False, pool=None) -> dict:
     """Design from the configured start; write the start and the designed graph.
 
     The ``design.n_starts`` solves run on ``pool`` (``--workers`` / ``--scheduler``), same result; each
-    is kept in ``out_dir/points/start_<i>.json`` as soon as it finishes, so ``--resume`` after a kill
+    is kept in ``out_dir/points/start_000.json``, ... as soon as it finishes, so ``--resume`` after a kill
     solves only the others.
     """
     from riskdesign.app import plotting
 
     start = build_graph(config)
     n_starts = config["design"]["n_starts"]
-    # every start's solve is saved as it finishes (points/start_<i>.json): a killed run resumes with them
+    # every start's solve is saved as it finishes (points/start_000.json, ...): a killed run resumes with them
     with progress_bar(n_starts, desc="optimize", unit="start", quiet=quiet or n_starts < 2) as bar:
         starts_on = unit_map(out_dir, _START_PREFIX, _start_key(config), pool=pool, progress=bar,
                              what="multistart solves", label_of=lambda s: s[0])

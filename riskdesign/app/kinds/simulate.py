@@ -50,7 +50,7 @@ SIMULATION = {
     "n_paths": F("int", default=256, low=2),
     "paths_per_unit": F("int", default=4096, low=2,
                         doc="largest unit of work of a validation run: more paths are split into path ranges "
-                            "(run on --workers / --scheduler side by side, kept one by one, merged exactly)"),
+                            "(run on --workers / --scheduler side by side, kept one by one, then merged)"),
     "t_end": F("float", default=400.0, **_POS),
     "burn_in": F("float", default=20.0, low=0.0),
     "dt": F("float", default=0.01, **_POS),
