@@ -281,3 +281,18 @@ def test_stability_delay_power_times_value_and_gradient(power):
     assert float(dv) == pytest.approx(0.7**power, rel=1e-15)
     value, (dt, dv) = fun(0.7, math.inf)
     assert float(value) == math.inf and float(dt) == 0.0   # d/dv is 1 (the value itself is returned)
+
+
+def test_stability_boundary_s2_at_the_last_floats_below_half_pi():
+    # s1 within 7 ulp of pi/2: s2 = a cot a ~ (pi/2)(pi/2 - s1) ~ 1e-15; float64 resolves it only to
+    # ~2e-15 absolute (the solve clips s1 to pi/2 (1 - 1e-15) there), and the second derivative
+    # (-pi^2/2 + ... = -4.467 by mpmath) to ~1 % -- which the clipping keeps
+    s1 = [float(np.pi / 2)]
+    for _ in range(6):
+        s1.append(float(np.nextafter(s1[-1], 0.0)))
+    s1 = np.array(s1[1:])
+    with mp.workdps(60):
+        ref = [_stability_reference(_stability_s2_on_boundary, x, mp.pi / 2) for x in s1]
+    value, _, second = _stability_value_and_derivatives(rd.max_stable_s2)(s1)
+    np.testing.assert_allclose(np.asarray(value), [r[0] for r in ref], rtol=0, atol=3e-15)
+    np.testing.assert_allclose(np.asarray(second), [r[2] for r in ref], rtol=1e-2)

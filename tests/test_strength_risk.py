@@ -356,3 +356,119 @@ def test_xi_infimum_two_vehicles_and_n_below_two():
     assert float(xi_infimum(2, 0.3)) == pytest.approx(4 * 0.3 / math.pi, rel=1e-15)
     with pytest.raises(InvalidArgumentError, match="n: expected an integer >= 2"):
         xi_infimum(1, 0.3)
+
+
+# ----------------------------------------------------------------- f_m minimisation (Theorem 7's f_m)
+# References: f by scipy quad of its definition (below), the boundary of S by brentq (_vartheta above), and
+# argmins found by Nelder-Mead / bounded Brent / brentq on that quadrature (never riskdesign's f).
+
+def _f_by_quadrature(s1, s2, periods=100):
+    """f = int_R dr / ((s1 s2 - r^2 cos r)^2 + r^2 (s1 - r sin r)^2), even integrand, by scipy quad.
+
+    Eight subintervals in the first period (the peak), then one per period; past R = 2 pi * periods the
+    integrand is r^-4 (1 + 2 s1 sin(r)/r + O(r^-2)), so the tail is 1/(3 R^3) to ~1e-15 relative.
+    """
+    def integrand(r):
+        a = s1 * s2 - r * r * math.cos(r)
+        b = s1 - r * math.sin(r)
+        return 1.0 / (a * a + r * r * b * b)
+
+    edges = np.r_[np.linspace(0, 2 * math.pi, 9)[:-1], 2 * math.pi * np.arange(1, periods + 1)]
+    head = sum(scipy.integrate.quad(integrand, lo, hi, epsabs=0, epsrel=1e-13, limit=200)[0]
+               for lo, hi in zip(edges[:-1], edges[1:]))
+    return 2 * (head + 1 / (3 * edges[-1] ** 3))
+
+
+def _sigmoid(x):
+    return 1 / (1 + math.exp(-x))
+
+
+def _logit(p):
+    return math.log(p / (1 - p))
+
+
+def _s_of_uv(u, v, s2_fixed=0.0):
+    """The documented coordinates: s2 = sigmoid(u) (or fixed), s1 = vartheta(s2) sigmoid(v)."""
+    s2 = s2_fixed if s2_fixed > 0 else _sigmoid(u)
+    return _vartheta(s2) * _sigmoid(v), s2
+
+
+def _log_objective_by_quadrature(s1, s2, n, power):
+    """log f + power log B_2, B_2 = 1/s1 + (n - 2)/vartheta(s2)."""
+    return math.log(_f_by_quadrature(s1, s2)) + power * math.log(1 / s1 + (n - 2) / _vartheta(s2))
+
+
+@pytest.mark.parametrize("s1, s2", [(0.5, 0.3), (1.2, 0.1), (0.05, 0.9)])
+def test_f_m_start_is_the_logit_of_s2_and_of_s1_over_vartheta(s1, s2):
+    from riskdesign.risk.limits import _start
+    expected = [_logit(s2), _logit(s1 / _vartheta(s2))]
+    assert np.asarray(_start(s1, s2)) == pytest.approx(expected, rel=1e-12, abs=1e-13)
+
+
+@pytest.mark.parametrize("u, v, s2_fixed", [(-1.5, 0.8, 0.0), (0.4, -2.0, 0.0), (-1.5, 0.8, 0.3), (2.0, 1.5, 0.05)])
+def test_f_m_coordinates_to_s_by_brentq(u, v, s2_fixed):
+    from riskdesign.risk.limits import _to_s
+    s1, s2 = _to_s(jax.numpy.asarray([u, v]), s2_fixed)
+    assert (float(s1), float(s2)) == pytest.approx(_s_of_uv(u, v, s2_fixed), rel=1e-13)
+
+
+@pytest.mark.parametrize("n, power, s2_fixed", [(3.0, 0.7, 0.0), (5.0, 2.0, 0.3), (2.0, 0.0, 0.0)])
+def test_f_m_log_objective_by_quadrature(n, power, s2_fixed):
+    from riskdesign.risk.limits import _log_objective
+    u, v = -1.5, 0.8
+    value = float(_log_objective(jax.numpy.asarray([u, v]), n, power, s2_fixed))
+    expected = _log_objective_by_quadrature(*_s_of_uv(u, v, s2_fixed), n, power)
+    assert value == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("s2_fixed", [0.0, 0.3])
+def test_f_m_grad_uv_of_log_f_by_central_differences_of_quadrature(s2_fixed):
+    # _grad_uv (f_min's Newton gradient) is the (u, v)-gradient of log f (power 0); central differences
+    # with h = 1e-4 of the quadrature are good to ~1e-8 here (rounding 1e-13/h, truncation h^2)
+    from riskdesign.risk.limits import _grad_uv
+    u, v, h = -1.5, 0.8, 1e-4
+
+    def log_f(uu, vv):
+        return math.log(_f_by_quadrature(*_s_of_uv(uu, vv, s2_fixed)))
+
+    expected = [(log_f(u + h, v) - log_f(u - h, v)) / (2 * h), (log_f(u, v + h) - log_f(u, v - h)) / (2 * h)]
+    assert np.asarray(_grad_uv(np.array([u, v]), s2_fixed)) == pytest.approx(expected, abs=1e-7)
+
+
+# (n, m, s2, argmin s1, argmin s2): argmins of log f + (2/m) log B_2 by Nelder-Mead (xatol 1e-11) on the
+# quadrature above in the (u, v) coordinates, or by bounded Brent in s1 at a fixed s2 (2026-12-18); the value
+# is second-order in the argmin's error, so the quadrature at these points is the minimum to ~1e-15.
+F_M_REFERENCES = [
+    (3, 1, None, 1.2476142608750693, 0.15654501171360063),  # value 60.404509200568825
+    (3, 2, None, 1.1921610320467528, 0.18171002211758283),  # 39.992074324681674
+    (3, 3, None, 1.1688274268355512, 0.1921992479335465),  # 34.5843907000436 (warm start from m = 2)
+    (2, 1, None, 1.2883001177375553, 0.14805664161758786),  # 17.284049986241087 (n = 2: B_2 = 1/s1)
+    (3, 1, 0.3, 1.0869705146097755, 0.3),  # 78.54081908910766
+    (3, 3, 0.3, 1.044442108279611, 0.3),  # 38.87837048666811
+    (3, 1, 0.7, 0.5695965900890886, 0.7),  # 1478.021521329806 (argmin s1 small: 0.6/s1 > vartheta(0.7))
+]
+
+
+@pytest.mark.parametrize("n, m, s2, s1_ref, s2_ref", F_M_REFERENCES)
+def test_f_m_value_is_the_minimum_by_quadrature(n, m, s2, s1_ref, s2_ref):
+    from riskdesign.risk.limits import f_m
+    expected = math.exp(_log_objective_by_quadrature(s1_ref, s2_ref, n, 2 / m))
+    assert f_m(n, m, s2=s2) == pytest.approx(expected, rel=1e-12)
+
+
+def test_f_m_fixed_s2_start_is_the_argmin_of_f_over_s1_by_root_finding():
+    # _f_min_at(s2) = argmin_{s1} f(s1, s2) (the cold start of f_m at a fixed s2; f_min's argmin for s2 = 0).
+    # Reference: brentq on df/ds1 by quadrature (_grad_f_by_quadrature above): s1 = 1.0147142010046442 at
+    # s2 = 0.3; the BFGS point (gtol 1e-11 in (u, v)) is within 2e-10 of it.
+    from riskdesign.risk.limits import _f_min_at
+    s1, s2 = _f_min_at(0.3)
+    assert (s1, s2) == pytest.approx((1.0147142010046442, 0.3), rel=1e-9)
+    assert _f_min_at(0.0) == pytest.approx((S1_MIN, S2_MIN), abs=1e-7)
+
+
+def test_f_m_rejects_n_below_two_and_m_below_one():
+    from riskdesign.risk.limits import f_m
+    with pytest.raises(InvalidArgumentError, match="n: expected an integer >= 2"):
+        f_m(1, 1)
+    with pytest.raises(InvalidArgumentError, match="m: expected an integer >= 1"):
+        f_m(3, 0)
