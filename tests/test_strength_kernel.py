@@ -215,7 +215,7 @@ def test_stability_boundary_derivatives_at_s2_one_are_the_limits():
     # near s2 = 1: a^2 = 3u - 3u^2/5 + ..., s1 = a sin a = 3u - 21u^2/10 + ... (u = 1 - s2, from the
     # series of a cot a and a sin a), so s1 -> 0 and ds1/ds2 -> -3 at s2 = 1 and beyond (the input is
     # clipped to just below 1: the design layer may evaluate the constraint there; finite, not NaN).
-    # The curvature there is finite but not -21/5 (see the xfail below).
+    # The curvature there is the limit -21/5 (tests below).
     from riskdesign.kernel.stability import max_stable_s1_derivatives
 
     value, slope, curvature = (np.asarray(x) for x in max_stable_s1_derivatives(np.array([1.0, 1.5])))
@@ -224,13 +224,21 @@ def test_stability_boundary_derivatives_at_s2_one_are_the_limits():
     assert np.isfinite(curvature).all()
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation: the curvature's AD quotient cancels as a -> 0 "
-                   "(relative error ~ 1e-16 / (1 - s2)): -4.26 at s2 = 1 - 1e-14, -0.0 at 1 - 2^-53")
-def test_stability_curvature_close_to_s2_one():
+@pytest.mark.parametrize("u", [1e-14, 1e-9, 1e-5, 3e-4, 4e-4, 1e-3])
+def test_stability_curvature_close_to_s2_one(u):
+    # the AD quotient cancels as a -> 0 (it gave -4.26 at u = 1e-14, -0.0 at 2^-53): a series in a^2 there,
+    # switched at a^2 = 1e-3 (u ~ 3.3e-4); both sides against mpmath
     from riskdesign.kernel.stability import max_stable_s1_derivatives
 
-    ref = _stability_reference(_stability_s1_on_boundary, 1 - 1e-14, 1.0)
-    assert float(max_stable_s1_derivatives(1 - 1e-14)[2]) == pytest.approx(ref[2], rel=1e-6)
+    ref = _stability_reference(_stability_s1_on_boundary, 1 - u, 1.0)
+    assert float(max_stable_s1_derivatives(1 - u)[2]) == pytest.approx(ref[2], rel=1e-9)
+
+
+def test_stability_curvature_at_s2_one_is_the_limit():
+    from riskdesign.kernel.stability import max_stable_s1_derivatives
+
+    curvature = np.asarray(max_stable_s1_derivatives(np.array([1 - 2.0**-53, 1.0, 1.5]))[2])
+    np.testing.assert_allclose(curvature, -21 / 5, rtol=1e-14)
 
 
 _STABILITY_MARGIN_POINTS = [(1.0, 0.5), (0.2, 0.9995), (1.5, 1e-6), (0.001, 0.3), (1.2, 0.5)]

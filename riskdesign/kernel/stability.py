@@ -40,6 +40,11 @@ __all__ = [
 
 _HALF_PI = jnp.pi / 2
 _NEWTON_STEPS = 8
+# d²s1/ds2² on the boundary near s2 = 1 as a series in x = a² (coefficients by mpmath at 120 digits:
+# -21/5, 1251/700, -222/875, ...), used for x < _CURVATURE_SERIES_X: there the AD quotient cancels
+# (relative error ~1e-16/x: -4.26 instead of -4.2 at s2 = 1 - 1e-14); the series' error there is < 3e-17
+_CURVATURE_SERIES = (-21.0 / 5.0, 1251.0 / 700.0, -222.0 / 875.0, 0.012289888682745826)
+_CURVATURE_SERIES_X = 1e-3
 
 
 def delay_power_times(tau, value, power: int):
@@ -255,9 +260,14 @@ def max_stable_s1_derivatives(s2):
     s2 = as_float(s2, "s2")
     a = _a_from_s2(jnp.clip(s2, 1e-300, 1 - 1e-16))
     slope = _boundary_slope(a)
-    ds2_da = _half_sin_diff(a) / jnp.sin(a) ** 2
-    curvature = jax.grad(lambda x: jnp.sum(_boundary_slope(x)))(a) / ds2_da
-    return a * jnp.sin(a), slope, curvature
+    x = a * a
+    near_one = x < _CURVATURE_SERIES_X
+    c0, c1, c2, c3 = _CURVATURE_SERIES
+    series = c0 + x * (c1 + x * (c2 + x * c3))
+    a_far = jnp.where(near_one, 0.5, a)   # the quotient only where it is accurate (finite gradients elsewhere)
+    ds2_da = _half_sin_diff(a_far) / jnp.sin(a_far) ** 2
+    quotient = jax.grad(lambda v: jnp.sum(_boundary_slope(v)))(a_far) / ds2_da
+    return a * jnp.sin(a), slope, jnp.where(near_one, series, quotient)
 
 
 def in_stability_region(s1, s2):
