@@ -12,6 +12,8 @@
 #         # mutant stays killed when tests are added, and a survivor of the full command that also
 #         # survives the new tests survives their union.
 #     tools/mutation.sh --list            # the modules that have a config
+#     MUTATION_CONFIG=risk_limits_fm tools/mutation.sh riskdesign/risk/limits.py
+#         # another config (and session, results file) of the same module: tools/cosmic-ray/<name>.toml
 #     MUTATION_ROOT=/path/to/checkout bash /tmp/copy-of-mutation.sh MODULE  # run a copy of this script
 #         # (bash reads a script while running it: do not edit tools/mutation.sh during a run)
 #
@@ -52,6 +54,8 @@ fi
 MODULE="${1:-riskdesign/kernel/core.py}"
 MODULE="${MODULE#./}"
 SLUG="$(echo "${MODULE#riskdesign/}" | sed 's/\.py$//; s#/#_#g')"
+# a second config of the same module (e.g. risk_limits_fm for f_m's minimisation in risk/limits.py)
+SLUG="${MUTATION_CONFIG:-$SLUG}"
 CONFIG="$CONFIGS/$SLUG.toml"
 [[ -f "$CONFIG" ]] || { echo "no config $CONFIG for $MODULE (see tools/mutation.sh --list)" >&2; exit 2; }
 [[ -f "$ROOT/$MODULE" ]] || { echo "no module $ROOT/$MODULE" >&2; exit 2; }
