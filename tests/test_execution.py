@@ -369,18 +369,23 @@ def test_killed_client_resumes_from_finished_units(tmp_path):
     assert _points(out) == _points(tmp_path / "serial")  # the killed run's units are exactly the serial ones
 
 
+def _small_simulate(**simulation) -> dict:
+    """A seconds-long ``simulate`` experiment (5 validation configurations of a 6-vehicle platoon)."""
+    return {"experiment": "simulate", "seed": 2,
+            "platoon": {"n": 6, "g": 2.0, "tau": 0.07, "d": 1.0, "beta": 1 / 3},
+            "risk": {"c": 1.0, "eps_collision": 0.01}, "graph": {"kind": "random", "p": 0.7},
+            "simulation": {"r_tau0": [1.0], "r_delay": [1.0], "t_figure": 0.5, "dt_figure": 0.01,
+                           "t_end": 3.0, "burn_in": 0.5, "dt": 0.01, "dt_list": [0.035, 0.0175, 0.00875],
+                           "coarse_dt": 0.035, **simulation},
+            "output": {"figures": False}}
+
+
 # a 3 s horizon leaves too few batches for some confidence intervals (NaN, with NumPy's warning): the test is
 # about where the batches run, not their statistics
 @pytest.mark.filterwarnings("ignore:Degrees of freedom:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
 @pytest.mark.slow  # CI job 4 runs it (.ci/run)
 def test_monte_carlo_batches_are_identical_serial_and_on_workers(tmp_path):
-    config = {"experiment": "simulate", "seed": 2,
-              "platoon": {"n": 6, "g": 2.0, "tau": 0.07, "d": 1.0, "beta": 1 / 3},
-              "risk": {"c": 1.0, "eps_collision": 0.01}, "graph": {"kind": "random", "p": 0.7},
-              "simulation": {"r_tau0": [1.0], "r_delay": [1.0], "t_figure": 0.5, "dt_figure": 0.01, "n_paths": 4,
-                             "t_end": 3.0, "burn_in": 0.5, "dt": 0.01, "dt_list": [0.035, 0.0175, 0.00875],
-                             "coarse_dt": 0.035},
-              "output": {"figures": False}}
+    config = _small_simulate(n_paths=4)
     run_experiment(config, tmp_path / "serial", quiet=True)
     run_experiment(config, tmp_path / "workers", quiet=True, execution=ex.Execution(workers=2))
     batches = _points(tmp_path / "serial")
@@ -405,13 +410,7 @@ def test_monte_carlo_batches_are_identical_serial_and_on_workers(tmp_path):
 @pytest.mark.filterwarnings("ignore:Degrees of freedom:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
 def test_a_large_monte_carlo_run_is_split_into_path_ranges_and_merged(tmp_path):
     """Reference: the same validation in one piece per configuration (paths_per_unit >= n_paths)."""
-    config = {"experiment": "simulate", "seed": 2,
-              "platoon": {"n": 6, "g": 2.0, "tau": 0.07, "d": 1.0, "beta": 1 / 3},
-              "risk": {"c": 1.0, "eps_collision": 0.01}, "graph": {"kind": "random", "p": 0.7},
-              "simulation": {"r_tau0": [1.0], "r_delay": [1.0], "t_figure": 0.5, "dt_figure": 0.01, "n_paths": 10,
-                             "t_end": 3.0, "burn_in": 0.5, "dt": 0.01, "dt_list": [0.035, 0.0175, 0.00875],
-                             "coarse_dt": 0.035, "paths_per_unit": 4},
-              "output": {"figures": False}}
+    config = _small_simulate(n_paths=10, paths_per_unit=4)
     run_experiment(config, tmp_path / "split", quiet=True)
     names = sorted(_points(tmp_path / "split"))
     assert names == [f"mc_{i:02d}_{j:04d}.json" for i in range(5) for j in range(3)]  # paths 0-3, 4-7, 8-9
