@@ -11,7 +11,8 @@ A folder written by riskdesign holds the results of exactly one configuration:
     present while a run writes into the folder (see :class:`FolderLock`).
 ``points/``
     the finished units of work of resumable kinds (frontier points, sweep
-    values), one JSON file per unit, written atomically (:func:`run_units`).
+    values, study points, multistart solves, Monte Carlo path ranges), one
+    JSON file per unit, written atomically (:func:`run_units`).
 
 Rules (:func:`decide`), checked under the lock before anything is written:
 
