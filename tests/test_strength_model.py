@@ -145,3 +145,37 @@ def test_a_single_nan_weight_gives_nan_under_jit():
     assert out.shape == (2,) and np.all(np.isnan(np.asarray(out)))
     cov = jax.jit(lambda w: rd.gap_covariance(w, g=1.0, tau=0.1, beta=1.0))(jnp.asarray(w))
     assert cov.shape == (2, 2) and np.all(np.isnan(np.asarray(cov)))
+
+
+# ------------------------------------------------------------- kernel/velocity.py
+# (mutation testing, issue 16: tools/cosmic-ray/kernel_velocity.toml; every test named test_kernel_velocity_*)
+
+# V(tau) = tau f_v(lam tau, beta tau) / (2 pi) at lam = 1.3, beta = 0.7 (unit noise), f_v by mpmath.quad
+# (30 digits) of its defining integral 2 * int_0^A r^2 / D dr, breakpoints at s1 * 10^k (k = -3..3) and k pi
+# up to A = 400 pi, tail 1/A (the next term of r^2/D - 1/r^2 integrates to < s1 / A^3); same values to
+# 1e-17 with A = 200 pi
+_VELOCITY_LAM, _VELOCITY_BETA = 1.3, 0.7
+_VELOCITY_MPMATH = {1e-4: 0.3846923163280426397784197, 1e-3: 0.3853854799670176710750299,
+                    2e-3: 0.3861573089784597539567321}
+
+
+@pytest.mark.parametrize("lam, beta", [(1.3, 0.7), (0.25, 3.0), (5.0, 0.1)])
+def test_kernel_velocity_delay_free_variance_is_the_lyapunov_solution(lam, beta):
+    # tau = 0: z'' = -lam z' - lam beta z + W', state (z, v); Var v from A P + P A^T + B B^T = 0
+    # (lam != 2: at lam = 2, 2 lam = 2 + lam would hide a factor turned into a sum)
+    import scipy.linalg
+
+    a = np.array([[0.0, 1.0], [-lam * beta, -lam]])
+    p = scipy.linalg.solve_continuous_lyapunov(a, -np.array([[0.0, 0.0], [0.0, 1.0]]))
+    assert float(rd.velocity_mode_variance(lam, beta, 0.0)) == pytest.approx(p[1, 1], rel=1e-13)
+
+
+@pytest.mark.parametrize("tau", sorted(_VELOCITY_MPMATH))
+def test_kernel_velocity_small_delay_expansion_is_second_order_accurate(tau):
+    # the expansion used for max(lam, beta) tau < 1e-6 is exact to O(tau^3): measured residual 1.12 tau^3
+    # against the mpmath values, so every coefficient (v0, v1, v2) is checked at tau = 1e-4 .. 2e-3, where
+    # a wrong v2 moves the value by >= ~1e-2 tau^2 >> 1.2 tau^3
+    from riskdesign.kernel.velocity import _delay_free_expansion
+
+    value = float(_delay_free_expansion(_VELOCITY_LAM, _VELOCITY_BETA, tau))
+    assert abs(value - _VELOCITY_MPMATH[tau]) < 1.2 * tau**3
