@@ -304,3 +304,145 @@ def test_stability_boundary_s2_at_the_last_floats_below_half_pi():
     value, _, second = _stability_value_and_derivatives(rd.max_stable_s2)(s1)
     np.testing.assert_allclose(np.asarray(value), [r[0] for r in ref], rtol=0, atol=3e-15)
     np.testing.assert_allclose(np.asarray(second), [r[2] for r in ref], rtol=1e-2)
+
+
+# ----------------------------------------------------------------------------- kernel/roots.py
+# Reference: the roots of the tau-scaled characteristic function g(z) = z^2 + s1 (s2 + z) e^{-z}
+# (Delta(s) with z = s tau, s1 = lam tau, s2 = beta tau; paper, proof of Theorem 1) found by
+# mpmath.findroot (30 digits) from a coarse grid of starts, never by riskdesign.  Every test name has
+# "kernel_roots" in it (tools/cosmic-ray/kernel_roots.toml selects them with -k kernel_roots).
+
+
+@functools.cache
+def _kernel_roots_reference(s1, s2, imag_max):
+    """Roots of g with 0 <= Im z <= imag_max (and conjugates), by decreasing real part, upper first."""
+    found = []
+    with mp.workdps(30):
+        def g(z):
+            return z * z + s1 * (s2 + z) * mp.exp(-z)
+
+        for re in (-6.0, -3.0, 0.0):
+            for im in np.arange(0.0, imag_max + 0.1, 1.0):
+                try:
+                    z = complex(mp.findroot(g, mp.mpc(re, im), tol=1e-25, maxsteps=60))
+                except (ValueError, ZeroDivisionError):  # no convergence from this start
+                    continue
+                z = complex(z.real, 0.0) if abs(z.imag) < 1e-20 else z
+                if 0 <= z.imag <= imag_max and all(abs(z - r) > 1e-9 * max(1.0, abs(z)) for r in found):
+                    found.append(z)
+    upper = np.array(found)
+    both = np.concatenate([upper, upper[upper.imag > 0].conj()])
+    return both[np.lexsort((-both.imag, -both.real))]
+
+
+def test_kernel_roots_reference_has_the_expected_roots():
+    # (1, 0.5): one pair near the axis, one real root, then a pair per 2 pi up to Im 60
+    ref = _kernel_roots_reference(1.0, 0.5, 60.0)
+    assert len(ref) == 21 and ref[2].imag == 0.0
+    np.testing.assert_allclose(ref[:2], [-0.0312202 + 1.11788293j, -0.0312202 - 1.11788293j], atol=1e-8)
+
+
+@pytest.mark.parametrize("phase", [0.0, 0.5 * np.pi, np.pi, 1.5 * np.pi])
+def test_kernel_roots_newton_refine_converges_from_perturbed_starts(phase):
+    # starts 3 % (of max(1, |z|)) off every root up to |z| = 58: 30 Newton steps must reach the
+    # root to rounding and pass the residual test (|g| <= 1e-10 (|z|^2 + ...) even at |z| = 58)
+    from riskdesign.kernel.roots import _newton_refine
+
+    ref = _kernel_roots_reference(1.0, 0.5, 60.0)
+    start = ref + 0.03 * np.exp(1j * phase) * np.maximum(1.0, np.abs(ref))
+    got = _newton_refine(start, 1.0, 0.5)
+    np.testing.assert_allclose(got, ref, rtol=1e-14, atol=1e-14)
+
+
+def test_kernel_roots_newton_refine_trust_region_scale():
+    # accepted iff the root is within 0.05 max(1, |z0|) of the start: the real root -0.778 (|z0| < 1,
+    # radius 0.05) from 0.045 and 0.07 to its right, and the root -2.07 + 7.52i (|z0| ~ 7.8, radius 0.39)
+    # from 0.3 to its right
+    from riskdesign.kernel.roots import _newton_refine
+
+    ref = _kernel_roots_reference(1.0, 0.5, 60.0)
+    real_root, pair_root = ref[2], ref[3]
+    start = np.array([real_root + 0.045, real_root + 0.07, pair_root + 0.3])
+    got = _newton_refine(start, 1.0, 0.5)
+    np.testing.assert_allclose(got[[0, 2]], [real_root, pair_root], rtol=1e-14, atol=1e-15)
+    assert np.isnan(got[1])
+
+
+def test_kernel_roots_newton_refine_rejects_a_jump_and_a_failure():
+    # midway between the roots at Im 7.5 and 13.9 Newton lands on one of them, 3.2 away (> 0.05 |z0|):
+    # NaN; from z0 = -40 (|g| ~ 1e17) it does not converge in 30 steps: NaN
+    from riskdesign.kernel.roots import _newton_refine
+
+    ref = _kernel_roots_reference(1.0, 0.5, 60.0)
+    got = _newton_refine(np.array([(ref[3] + ref[5]) / 2, -40.0 + 0.0j]), 1.0, 0.5)
+    assert np.all(np.isnan(got))
+
+
+@pytest.mark.parametrize(("k", "length"), [(1, 2), (2, 2), (3, 3), (4, 5), (5, 5)])
+def test_kernel_roots_take_rightmost_exact_length_and_values(k, length):
+    # (1, 0.5, tau = 1): pair, real root, pair, pair ...: the k-th root's partner is kept, nothing more
+    ref = _kernel_roots_reference(1.0, 0.5, 60.0)
+    got = rd.rightmost_roots(1.0, 0.5, 1.0, k=k)
+    assert got.shape == (length,)
+    np.testing.assert_allclose(got, ref[:length], rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.parametrize("k", [1, 2])
+def test_kernel_roots_take_rightmost_keeps_a_slow_pair_together(k):
+    # (0.1, 0.5, tau = 1): the rightmost pair is -0.026 +- 0.231i (Im < 1): k = 1 still returns both
+    ref = _kernel_roots_reference(0.1, 0.5, 10.0)
+    got = rd.rightmost_roots(0.1, 0.5, 1.0, k=k)
+    assert got.shape == (2,)
+    np.testing.assert_allclose(got, ref[:2], rtol=1e-13, atol=1e-14)
+
+
+def test_kernel_roots_newton_refine_rejects_a_stationary_start():
+    # s2 = 1: g'(0) = s1 (1 - s2) = 0 exactly, so Newton cannot move from z0 = 0, where g = s1 s2 = 1;
+    # the start stays near itself but is no root (|g| = 1 = the scale): NaN
+    from riskdesign.kernel.roots import _newton_refine
+
+    assert np.isnan(_newton_refine(np.array([0.0 + 0.0j]), 1.0, 1.0)[0])
+
+
+def test_kernel_roots_newton_refine_keeps_an_exact_double_root():
+    # s1 = 0 (allowed off the positive quadrant): g = z^2, whose double root 0 has g = g' = 0 exactly;
+    # the step is skipped where g' = 0 and z0 = 0 is returned as a root (g(0) = 0 <= any tolerance)
+    from riskdesign.kernel.roots import _newton_refine
+
+    assert _newton_refine(np.array([0.0 + 0.0j]), 0.0, 0.5)[0] == 0.0
+
+
+def test_kernel_roots_newton_refine_trust_radius_is_inclusive():
+    # s2 = 0: g = z (z + s1 e^{-z}) has the simple root 0, which Newton reaches exactly (0.0) from
+    # +-0.05 and 0.05i: a displacement of exactly the radius 0.05 max(1, |z0|) = 0.05 is accepted
+    # ("further than" it is a jump), 0.0500001 is not
+    from riskdesign.kernel.roots import _newton_refine
+
+    got = _newton_refine(np.array([0.05 + 0.0j, -0.05 + 0.0j, 0.05j, 0.0500001 + 0.0j]), 1.0, 0.0)
+    np.testing.assert_array_equal(got[:3], [0.0, 0.0, 0.0])
+    assert np.isnan(got[3])
+
+
+@pytest.mark.parametrize(
+    ("candidates", "expected"),
+    [
+        # |Im z| <= 1e-12 max(1, |z|) is a real root (imaginary part exactly 0), listed once
+        ([-0.5 + 1e-14j, -0.5 - 1e-14j], [-0.5]),
+        ([-10.0 + 5e-12j, -10.0 - 5e-12j], [-10.0]),  # 5e-12 <= 1e-12 * 10
+        # 1.5e-12 > 1e-12 * max(1, 0.5): a pair, rebuilt as exact conjugates
+        ([-0.5 + 1.5e-12j, -0.5 - 1.5e-12j], [-0.5 + 1.5e-12j, -0.5 - 1.5e-12j]),
+        # repeats within 1e-8 max(1, |r|) of a root already kept are one root; NaN (failures) dropped
+        ([-0.5 + 0j, -0.5 + 5e-9, np.nan, -0.5 + 2e-8], [-0.5, -0.5 + 2e-8]),
+        ([-20.0 + 0j, -20.0 + 1.5e-7, -20.0 + 3e-7], [-20.0, -20.0 + 3e-7]),
+        ([1j, 1e-9 + 1j, -1j], [1j, -1j]),
+        # both thresholds are inclusive: |Im z| = 1e-12 is real, |z - r| = 1e-8 (r = 0) a repeat
+        ([-0.5 + 1e-12j, -0.5 - 1e-12j], [-0.5]),
+        ([0j, 1e-8 + 0j], [0.0]),
+    ],
+)
+def test_kernel_roots_distinct_roots_snaps_merges_and_conjugates(candidates, expected):
+    from riskdesign.kernel.roots import _distinct_roots
+
+    got = _distinct_roots(np.array(candidates, dtype=np.complex128))
+    np.testing.assert_array_equal(got, np.array(expected, dtype=np.complex128))
+    assert np.all(got.imag[np.abs(got.imag) < 1e-12] == 0.0)
