@@ -774,7 +774,7 @@ def merge_simulations(parts) -> SimulationResult:
                 f"parts[{index}]: path_range {tuple(part.params['path_range'])} does not continue parts[{index - 1}]'s "
                 f"{tuple(parts[index - 1].params['path_range'])} (give adjacent ranges in path order)")
     join = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
-    add = lambda name: sum(getattr(p, name) for p in parts[1:]) + getattr(first, name)  # noqa: E731
+    add = lambda name: sum(getattr(p, name) for p in parts)  # noqa: E731
     span = (first.params["path_range"][0], parts[-1].params["path_range"][1])
     params = {**first.params, "n_paths": span[1] - span[0], "path_range": span,
               "tile_paths": max(p.params["tile_paths"] for p in parts),

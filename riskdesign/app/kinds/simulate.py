@@ -181,14 +181,16 @@ def _batch_seed(cfg, name) -> int:
 
 
 def _simulate_arguments(cfg, name) -> tuple:
-    """(weights, simulate keywords, σ of Theorem 2, σ of the discrete recursion) of one configuration."""
+    """(weights, simulate keywords, σ of the discrete recursion) of one configuration.
+
+    The collision level c is set from the discrete σ (so that the set is visited often enough to count).
+    """
     w, g, tau, beta, dt = _validation_configs(cfg)[name]
     v = cfg["validation"]
-    theory = np.asarray(rd.sigma(w, g=g, tau=tau, beta=beta))
     disc = rd.discrete_stationary_sigma(w, g=g, tau=tau, beta=beta, dt=dt)
     kwargs = dict(g=g, tau=tau, beta=beta, d=cfg["d"], t_end=v["t_end"], dt=dt, n_paths=v["n_paths"],
                   seed=_batch_seed(cfg, name), burn_in=v["burn_in"], c=1.0 / (1 - 1.6 * float(np.median(disc))))
-    return w, kwargs, theory, disc
+    return w, kwargs, disc
 
 
 def validation_part(cfg, item) -> dict:
@@ -201,7 +203,7 @@ def validation_part(cfg, item) -> dict:
     parts merge (:func:`riskdesign.merge_simulations`) into the one-piece run.
     """
     _, name, first, stop = item
-    w, kwargs, _, _ = _simulate_arguments(cfg, name)
+    w, kwargs, _ = _simulate_arguments(cfg, name)
     t0 = time.perf_counter()
     res = rd.simulate(w, **kwargs, path_range=(first, stop))
     return dict(config=name, seed=kwargs["seed"], path_range=[first, stop], result=res.to_dict(),
@@ -217,7 +219,8 @@ def comparison_row(cfg, name, parts) -> dict:
     """
     import scipy.stats
 
-    _, kwargs, theory, disc = _simulate_arguments(cfg, name)
+    w, kwargs, disc = _simulate_arguments(cfg, name)
+    theory = np.asarray(rd.sigma(w, g=kwargs["g"], tau=kwargs["tau"], beta=kwargs["beta"]))
     res = rd.merge_simulations([rd.SimulationResult.from_dict(p["result"]) for p in parts])
     est = rd.empirical_sigma(res, level=0.99)
     frac = rd.empirical_fraction(res, event="collision", level=0.99)
