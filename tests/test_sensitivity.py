@@ -121,8 +121,13 @@ def test_kernel_second_derivatives_match_nested_autodiff():
         assert np.allclose(np.asarray(value), np.asarray(ref), rtol=1e-7)
 
 
+@pytest.mark.parametrize("route", ["mode space", "vertex space"])
 @pytest.mark.parametrize("name", ["random", "complete (6-fold eigenvalue)"])
-def test_lagrangian_hessian_matches_finite_differences_of_the_gradient(name):
+def test_lagrangian_hessian_matches_finite_differences_of_the_gradient(name, route, monkeypatch):
+    """Both routes of the link block (small problems: mode space; large: vertex space) against central
+    differences of the exact gradient."""
+    if route == "vertex space":
+        monkeypatch.setattr(S, "_EINSUM_FLOATS", 0)
     w = GRAPHS[name]()
     n = w.shape[0]
     rows, cols = np.nonzero(np.triu(w, 1))
@@ -148,7 +153,7 @@ def test_lagrangian_hessian_matches_finite_differences_of_the_gradient(name):
     kernel = S.mode_functions2(md.lam, BETA, TAU, delayed=True)
     sig, dk, db = S.gap_sigma_jacobian(md, rows, cols, G, BETA, TAU, delayed=True)
     _, dlb = S.lambda_max_bound(md, temp)
-    h = np.asarray(S.lagrangian_hessian(md, G, sig, dk, db, kernel, psi, psi_xi=0.3, psi_lam=0.7,
+    h = np.asarray(S.lagrangian_hessian(md, rows, cols, G, sig, dk, db, kernel, psi, psi_xi=0.3, psi_lam=0.7,
                                         lse_temperature=temp, dlam_dk=dlb))
     assert np.max(np.abs(h - h.T)) < 1e-12 * np.max(np.abs(h))
     assert np.max(np.abs(h - fd)) <= 3e-7 * np.max(np.abs(fd))

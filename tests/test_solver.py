@@ -159,3 +159,46 @@ def test_tiny_steps_without_progress_are_a_stall():
     assert not _stalled(window([2.76e-8] * (k + 1), [1.0] + [5e-7] * (k - 1) + [0.5]))  # one real step
     assert not _stalled(window([1e-6] + [5e-7] * k, [1.0] + [5e-7] * k))             # short steps, E_0 halves
     assert "stalled" in STATUS.values()
+
+
+# ------------------------------------------------------------------ second-order correction
+def _curved_minimax():
+    """min_x max_i f_i(x), f_i = exp(a_i·x / 2) + 0.1|x|² + b_i (40 curved convex rows), in epigraph form."""
+    import jax
+
+    rng = np.random.default_rng(0)
+    a, b = jnp.asarray(rng.standard_normal((40, 6))), jnp.asarray(rng.standard_normal(40))
+
+    def rows(x):
+        return jnp.exp(0.5 * (a @ x)) + 0.1 * jnp.sum(x**2) + b
+
+    def values(z, p):
+        return z[-1], rows(z[:-1]) - z[-1], jnp.array(True), None
+
+    def derivatives(z, p, cache):
+        jac = jnp.concatenate([jax.jacfwd(rows)(z[:-1]), -jnp.ones((40, 1))], axis=1)
+        return jnp.zeros(7).at[-1].set(1.0), jac, None
+
+    def hessian(z, p, cache, aux, y):
+        return jnp.zeros((7, 7)).at[:6, :6].set(jax.hessian(lambda x: y @ rows(x))(z[:-1]))
+
+    z0 = jnp.concatenate([jnp.zeros(6), jnp.array([float(jnp.max(rows(jnp.zeros(6)))) + 1.0])])
+    return NLP(values, derivatives, hessian=hessian), z0, rows
+
+
+def test_second_order_corrections_keep_full_steps_on_curved_active_rows(monkeypatch):
+    """The minimax optimum against SLSQP on the epigraph; the corrections cut the iterations (41 -> 24 measured)."""
+    import riskdesign.design.solver as solver_module
+
+    nlp, z0, rows = _curved_minimax()
+    free = jnp.full(7, jnp.inf)
+    opts = SolverOptions(hessian="exact", tol=1e-10)
+    res = solve(nlp, z0, -free, free, None, opts)
+    ref = so.minimize(lambda z: z[-1], np.asarray(z0), method="SLSQP", options={"ftol": 1e-14, "maxiter": 500},
+                      constraints=[{"type": "ineq", "fun": lambda z: -np.asarray(rows(jnp.asarray(z[:-1]))) + z[-1]}])
+    assert STATUS[int(res.status)] == "converged" and ref.success
+    assert float(res.f) == pytest.approx(ref.fun, rel=1e-9)
+    monkeypatch.setattr(solver_module, "_CORRECTIONS", 0)   # read by the host loop: no recompilation
+    plain = solve(nlp, z0, -free, free, None, opts)
+    assert float(plain.f) == pytest.approx(float(res.f), rel=1e-10)
+    assert int(res.iterations) <= 30 < int(plain.iterations)

@@ -393,13 +393,37 @@ def second_divided_differences(lam, values, d1, d2, *, rtol: float = 1e-6):
     return jnp.where(close[:, None, :], limit, quotient)
 
 
-def lagrangian_hessian(md: Modes, g, sigma, dsig_dk, dsig_dbeta, kernel2, psi_sigma, *,
+def _link_block_by_vertices(md: Modes, rows, cols, coeff):
+    r"""The link block :math:`\sum_{jkl} C_{jkl} V_{ej}V_{ek}V_{fk}V_{fl}` through vertex space.
+
+    With :math:`V = B^TQ` (B the incidence matrix), the k-th term is
+    :math:`V_{ek}V_{fk}\,(B^T M_k B)_{ef}`, :math:`M_k = Q C_{:,k,:} Q^T`
+    (n × n), and :math:`B^T M B` is four gathers of M, no product: per mode
+    :math:`2n^3` flops and O(m²) memory operations instead of the
+    :math:`mn^2 + m^2n` of contracting in mode space (n = 300, range 3,
+    m = 894: 1.9e11 → 3.2e10 flops per Hessian).
+    """
+    q, v = md.q, md.v
+
+    def accumulate(h, xs):
+        v_k, c_k = xs
+        m_k = q @ c_k @ q.T
+        right = (m_k[:, rows] - m_k[:, cols]) * v_k[None, :]       # M_k B D_k, (n, m)
+        return h + (right[rows, :] - right[cols, :]) * v_k[:, None], None
+
+    h, _ = jax.lax.scan(accumulate, jnp.zeros((v.shape[0],) * 2), (v.T, jnp.swapaxes(coeff, 0, 1)))
+    return h
+
+
+def lagrangian_hessian(md: Modes, rows, cols, g, sigma, dsig_dk, dsig_dbeta, kernel2, psi_sigma, *,
                        psi_xi=None, psi_lam=None, lse_temperature=None, dlam_dk=None):
     r"""Exact second derivatives, over (k, β), of :math:`\sum_i\psi_i\sigma_i + \psi_\Xi\Xi + \psi_\Lambda\Lambda_T`.
 
     Parameters
     ----------
     md : Modes
+    rows, cols : int arrays (m,)
+        The links' end vertices (as given to :func:`modes`).
     g : float
     sigma, dsig_dk, dsig_dbeta : arrays
         σ and its Jacobian (:func:`gap_sigma_derivatives`).
@@ -418,23 +442,21 @@ def lagrangian_hessian(md: Modes, g, sigma, dsig_dk, dsig_dbeta, kernel2, psi_si
 
     Notes
     -----
-    With :math:`s_i = \sigma_i^2`, :math:`
-abla^2\sigma_i = 
-abla^2 s_i/(2\sigma_i) -
-    
-abla\sigma_i
-abla\sigma_i^T/\sigma_i`, and by the second-order
-    Daleckii–Krein formula, with :math:`A = \sum_i rac{\psi_i}{2\sigma_i}U_iU_i^T`,
+    With :math:`s_i = \sigma_i^2`, :math:`\nabla^2\sigma_i = \nabla^2 s_i/(2\sigma_i) -
+    \nabla\sigma_i\nabla\sigma_i^T/\sigma_i`, and by the second-order
+    Daleckii–Krein formula, with :math:`A = \sum_i \frac{\psi_i}{2\sigma_i}U_iU_i^T`,
 
     .. math::
 
-        \sum_irac{\psi_i}{2\sigma_i}rac{\partial^2 s_i}{\partial k_e\partial k_f}
-        = 2g^2\sum_{jkl}A_{jl}\,arphi^{[2]}_{jkl}\,V_{ej}V_{ek}V_{fk}V_{fl},
+        \sum_i\frac{\psi_i}{2\sigma_i}\frac{\partial^2 s_i}{\partial k_e\partial k_f}
+        = 2g^2\sum_{jkl}A_{jl}\,\varphi^{[2]}_{jkl}\,V_{ej}V_{ek}V_{fk}V_{fl},
 
     (:func:`second_divided_differences`); the trace functions Ξ and
     :math:`G = \sum_j e^{\lambda_j/T}` contribute
     :math:`\sum_{jl}\Gamma_{jl}V_{ej}V_{fj}V_{el}V_{fl}` with Γ the divided
-    differences of their derivative.  Cost :math:`O(n(mn^2 + m^2 n))`.
+    differences of their derivative.  Cost :math:`O(n(mn^2 + m^2 n))` for small problems (two
+    contractions in mode space), :math:`O(n^4 + nm^2)` for large ones (through vertex space,
+    :func:`_link_block_by_vertices`).
     """
     lam, v, u = md.lam, md.v, md.u
     n_modes = lam.shape[0]
@@ -460,12 +482,7 @@ abla\sigma_i^T/\sigma_i`, and by the second-order
         x = v[:, :, None] * v[:, None, :]                                # x[e, k, j] = V_ek V_ej
         h_kk = jnp.einsum("ekl,fkl->ef", jnp.einsum("ekj,jkl->ekl", x, coeff), x)
     else:
-        def accumulate(h, xs):
-            v_k, c_k = xs
-            x_k = v * v_k[:, None]                       # X_k[e, j] = V_ek V_ej
-            return h + (x_k @ c_k) @ x_k.T, None
-
-        h_kk, _ = jax.lax.scan(accumulate, jnp.zeros((m, m)), (v.T, jnp.swapaxes(coeff, 0, 1)))
+        h_kk = _link_block_by_vertices(md, rows, cols, coeff)
     phi_beta = divided_differences(lam, phb, phlb)
     h_kb = g**2 * jnp.sum((v @ (a * phi_beta)) * v, axis=1)
     h_bb = g**2 * jnp.sum(jnp.diagonal(a) * phbb)
