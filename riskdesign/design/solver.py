@@ -50,7 +50,7 @@ distance of F to the optimal value.  ``converged`` means :math:`E_0 \le`
 The problem enters as two pure functions of ``(z, params)``: ``values``
 (objective, constraints, admissibility and a cache of intermediate results)
 and ``derivatives`` (gradient and Jacobian from that cache).  The solve is a
-short Python loop over four compiled pieces (``init``, ``trial``, ``accept``,
+short Python loop over three compiled pieces (``trial``, ``accept``,
 ``direction``; compiled side by side in two threads, see :func:`prepare`): each
 pass evaluates *one* trial point — so the model appears once in the compiled
 programs — and derivatives are computed only at accepted points.
@@ -162,11 +162,12 @@ class _Limited(NamedTuple):
 
 
 def _hessian_init(options: SolverOptions, n: int):
+    """The first Hessian model, in NumPy (built on the host: no device op to compile)."""
     if options.hessian in ("dense", "exact"):
-        return _Dense(jnp.eye(n), jnp.zeros((), jnp.int32))
+        return _Dense(np.eye(n), np.zeros((), np.int32))
     # more pairs than variables make the compact form's middle matrix singular
     r = max(1, min(options.memory, n - 1))
-    return _Limited(jnp.zeros((r, n)), jnp.zeros((r, n)), jnp.zeros((), jnp.int32), jnp.ones(()))
+    return _Limited(np.zeros((r, n)), np.zeros((r, n)), np.zeros((), np.int32), np.ones(()))
 
 
 def _damped(step, change, b_step):
@@ -343,10 +344,40 @@ def _fraction_to_boundary(x, dx, tau_fb):
     return jnp.minimum(1.0, jnp.min(ratio, initial=jnp.inf))
 
 
+def _initial_state(nlp: NLP, options: SolverOptions, z0, lower, upper, params):
+    """The start state and bounds of :func:`solve`, in NumPy.
+
+    On the host, not a compiled program: it runs once per solve, and compiling
+    it was 0.35 s of a cold n = 10 solve (one of four programs on two compile
+    threads).
+    """
+    z0, lower, upper = (np.asarray(x, dtype=np.float64) for x in (z0, lower, upper))
+    n = z0.shape[0]
+    has_l, has_u = np.isfinite(lower), np.isfinite(upper)
+    bounds = _Bounds(lower, upper, has_l, has_u)
+    # the start must be strictly inside the bounds: push it in a little where it is not
+    span = np.where(has_l & has_u, upper - lower, np.inf)
+    push = np.minimum(1e-8 * np.maximum(1.0, np.abs(z0)), 0.25 * span)
+    z0 = np.where(has_l, np.maximum(z0, np.where(has_l, lower, 0.0) + push), z0)
+    z0 = np.where(has_u, np.minimum(z0, np.where(has_u, upper, 0.0) - push), z0)
+    p = jax.eval_shape(nlp.values, z0, params)[1].shape[0]
+    zeros_n = np.zeros(n)
+    point = _Point(z0, np.zeros(()), -np.ones(p), zeros_n, np.zeros((p, n)))
+
+    def i32():
+        return np.zeros((), np.int32)
+
+    st = _State(point=point, y=np.ones(p), zl=zeros_n, zu=zeros_n, mu=np.asarray(options.mu0, np.float64),
+                hess=_hessian_init(options, n), dz=zeros_n, dy=np.zeros(p), dzl=zeros_n, dzu=zeros_n,
+                alpha=np.zeros(()), alpha_dual=np.ones(()), phi0=np.zeros(()), slope=np.zeros(()),
+                fresh=np.ones((), bool), trials=i32(), failures=i32(), iteration=i32(), evaluations=i32(),
+                status=i32(), history=np.full((options.max_iter + 1, 4), np.nan), errors=np.full(3, np.inf))
+    return st, bounds
+
+
 class _Programs(NamedTuple):
     """The compiled pieces of one solver: one Python loop drives them (see :func:`solve`)."""
 
-    init: Callable
     trial: Callable
     accept: Callable
     direction: Callable
@@ -451,30 +482,7 @@ def _make_programs(nlp: NLP, options: SolverOptions) -> _Programs:
         # non-finite derivatives: treat the point as a rejected trial
         return jax.tree_util.tree_map(lambda a, b: jnp.where(finite, a, b), new, st), finite
 
-    def init(z0, lower, upper, params):
-        n = z0.shape[0]
-        has_l, has_u = jnp.isfinite(lower), jnp.isfinite(upper)
-        bounds = _Bounds(lower, upper, has_l, has_u)
-        # the start must be strictly inside the bounds: push it in a little where it is not
-        span = jnp.where(has_l & has_u, upper - lower, jnp.inf)
-        push = jnp.minimum(1e-8 * jnp.maximum(1.0, jnp.abs(z0)), 0.25 * span)
-        z0 = jnp.where(has_l, jnp.maximum(z0, lower + push), z0)
-        z0 = jnp.where(has_u, jnp.minimum(z0, upper - push), z0)
-        _, c0, _, _ = jax.eval_shape(nlp.values, z0, params)
-        p = c0.shape[0]
-        zeros_n = jnp.zeros(n)
-        point = _Point(z0, jnp.zeros(()), -jnp.ones(p), zeros_n, jnp.zeros((p, n)))
-        i32 = functools.partial(jnp.zeros, (), jnp.int32)
-        st = _State(point=point, y=jnp.ones(p), zl=zeros_n, zu=zeros_n, mu=jnp.asarray(options.mu0, jnp.float64),
-                    hess=_hessian_init(options, n), dz=zeros_n, dy=jnp.zeros(p), dzl=zeros_n, dzu=zeros_n,
-                    alpha=jnp.zeros(()), alpha_dual=jnp.ones(()), phi0=jnp.zeros(()), slope=jnp.zeros(()),
-                    fresh=jnp.ones((), bool), trials=i32(), failures=i32(), iteration=i32(), evaluations=i32(),
-                    status=i32(), history=jnp.full((options.max_iter + 1, 4), jnp.nan),
-                    errors=jnp.full(3, jnp.inf))
-        return st, bounds
-
-    return _Programs(init=jax.jit(init), trial=jax.jit(trial), accept=jax.jit(accept),
-                     direction=jax.jit(direction))
+    return _Programs(trial=jax.jit(trial), accept=jax.jit(accept), direction=jax.jit(direction))
 
 
 @functools.lru_cache(maxsize=32)
@@ -536,7 +544,7 @@ def _quick_compile(n_vars: int) -> dict:
     """Compiler options per program: LLVM's optimisations off where they only cost compile time.
 
     Measured on the 2-core machine (n = 10 and 20, all pairs and range 2): with
-    ``xla_backend_optimization_level=0`` ``init``, ``trial`` and (for small
+    ``xla_backend_optimization_level=0`` ``trial`` and (for small
     Newton systems) ``direction`` compile in about half the time and run as
     fast (their work is LAPACK calls, small dots and one elementwise kernel);
     ``accept`` (the Jacobians and the exact Hessian) runs up to 3x slower
@@ -547,7 +555,7 @@ def _quick_compile(n_vars: int) -> dict:
     be 25 % slower (0.119 -> 0.149 s), which frontier chains and multistarts
     pay on every point (measured side by side, one process each, load 3.9).
     """
-    quick = {"init": _QUICK, "trial": _QUICK}
+    quick = {"trial": _QUICK}
     if n_vars <= _QUICK_DIRECTION_VARIABLES:
         quick["direction"] = _QUICK
     if n_vars <= _QUICK_ACCEPT_VARIABLES:
@@ -601,15 +609,15 @@ def prepare(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverO
     if key in _COMPILED or key in _PENDING:
         return
     progs = _cached_programs(nlp, options)
-    st, bounds = jax.eval_shape(progs.init, z0, lower, upper, params)
+    st, bounds = _initial_state(nlp, options, z0, lower, upper, params)
     good, z, f, c, cache = jax.eval_shape(progs.trial, st, bounds, params)
-    jobs = {"init": (z0, lower, upper, params), "trial": (st, bounds, params),
+    jobs = {"trial": (st, bounds, params),
             "accept": (st, z, f, c, cache, bounds, params), "direction": (st, bounds, z, c)}
     quick = _quick_compile(int(z0.shape[0]))
     # the biggest program first, so that the two threads finish together
     _PENDING[key] = {name: _pool().submit(lambda n=name: getattr(progs, n).lower(*jobs[n]).compile(
                          compiler_options=quick.get(n)))
-                     for name in ("accept", "trial", "direction", "init")}
+                     for name in ("accept", "trial", "direction")}
 
 
 def _compiled(nlp: NLP, options: SolverOptions, z0, lower, upper, params) -> _Programs:
@@ -660,7 +668,7 @@ def solve(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverOpt
     """
     z0, lower, upper = (jnp.asarray(x, dtype=jnp.float64) for x in (z0, lower, upper))
     progs = _compiled(nlp, options, z0, lower, upper, params)
-    st, bounds = progs.init(z0, lower, upper, params)
+    st, bounds = _initial_state(nlp, options, z0, lower, upper, params)
     recent = collections.deque(maxlen=_STALL_ITERATIONS + 1)   # (E_0, step) of the last accepted steps
 
     def take(candidate, trial):
