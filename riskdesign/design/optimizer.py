@@ -342,9 +342,9 @@ def _design_of(prob: _Problem, z, lay: Layout, p):
     return w + w.T, float(beta)
 
 
-#: a solve whose objective fell below this fraction of its scale (the start's value) is solved again from its
-#: end with the scale of that end
-_RESCALE = 0.1
+#: a solve whose positive objective fell below this fraction of its scale (the start's value), but not below
+#: the second, is solved again from its end with the scale of that end
+_RESCALE = (0.1, 1e-6)
 
 
 def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale: bool = False,
@@ -355,19 +355,25 @@ def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale
     KKT error is relative to that value.  When the design ends far below it
     (a risk objective from a risky start: 700 → 1.25 in a frontier test, where
     E₀ ≤ 1e-8 then allowed 6e-6 relative), the solve is repeated once from its
-    end, scaled there: the tolerance is then relative to the optimum.
+    end, scaled there: the tolerance is then relative to the optimum.  The
+    second solve is kept only if it converges (its start, the first one's end,
+    may lie on an active budget or Ξ row, which the interior-point method
+    cannot start from); objectives that fell by more than 1e6 or are not
+    positive keep the first solve.
     """
     nlp, z0, lower, upper, p, lay, opts = _build(prob, w_start, beta_start, scale)
     res = solve(nlp, z0, lower, upper, p, opts)
     w, beta = _design_of(prob, res.z, lay, p)
     _, _, value = _true_values(prob, w, beta)
-    if not rescaled and math.isfinite(value) and abs(value) < _RESCALE * float(p["f_scale"]):
+    f_scale = float(p["f_scale"])
+    if not rescaled and math.isfinite(value) and _RESCALE[1] * f_scale <= value < _RESCALE[0] * f_scale:
         again = _solve_from(prob, w, beta, scale=scale, rescaled=True)
-        first = np.array(res.history)[: int(res.iterations) + 1]
-        first[:, 0] *= float(p["f_scale"]) / max(abs(value), 1e-12)   # the history's objective in the new scale
-        return dataclasses.replace(again, iterations=again.iterations + int(res.iterations),
-                                   evaluations=again.evaluations + int(res.evaluations),
-                                   history=np.concatenate([first, again.history[1:]]))
+        if again.status == "converged":
+            first = np.array(res.history)[: int(res.iterations) + 1]
+            first[:, 0] *= f_scale / value   # the history's objective in the new scale
+            return dataclasses.replace(again, iterations=again.iterations + int(res.iterations),
+                                       evaluations=again.evaluations + int(res.evaluations),
+                                       history=np.concatenate([first, again.history[1:]]))
     iters = int(res.iterations)
     n_rows = (prob.n - 1) * len(lay.max_terms)
     kkt, status, y = float(res.kkt), STATUS[int(res.status)], np.asarray(res.y)
