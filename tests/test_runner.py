@@ -48,6 +48,26 @@ def test_optimize_writes_every_output(tmp_path):
     assert json.loads((tmp_path / "results.json").read_text())["seed"] == 3
 
 
+def test_delay_robust_optimize_config_reports_the_worst_case_over_the_interval(tmp_path):
+    """platoon.tau: [lo, hi] through the optimize kind (it crashed after the solve): the reported per-pair σ and
+    collision risk are the worst over the interval -- checked on an independent 201-point grid of rd.sigma --
+    and the design is stable on that grid."""
+    cfg = _cfg("optimize", design=DESIGN)
+    cfg["platoon"] = {**PLATOON, "tau": [0.05, 0.15]}
+    summary = run_experiment(cfg, tmp_path, quiet=True)
+    design = rd.DesignResult.load(tmp_path / "design.json")
+    assert summary["converged"]
+    grid = np.linspace(0.05, 0.15, 201)
+    sig = np.max([np.asarray(rd.sigma(design.weights, g=1.5, tau=t, beta=design.beta)) for t in grid], axis=0)
+    rows = list(csv.DictReader(open(tmp_path / "design_pairs.csv")))
+    assert [float(r["sigma"]) for r in rows] == pytest.approx(sig, rel=1e-9)
+    risk = np.asarray(rd.collision_risk(sig, d=0.5, c=1.5, eps=0.05))
+    assert summary["max_collision_risk"] == pytest.approx(float(risk.max()), rel=1e-9)
+    assert summary["max_collision_risk"] == pytest.approx(summary["worst_objective"], rel=1e-9)
+    lam = np.linalg.eigvalsh(np.diag(design.weights.sum(1)) - design.weights)[1:]
+    assert min(float(np.min(rd.stability_margin(lam * t, design.beta * t))) for t in grid) > 0
+
+
 def test_evaluate_and_sweep(tmp_path):
     ev = run_experiment(_cfg("evaluate"), tmp_path / "ev", quiet=True)
     w = np.asarray(rd.topologies.complete(4, 1.0))

@@ -6,19 +6,42 @@ import numpy as np
 
 import riskdesign as rd
 from riskdesign.model.graph import unchecked_laplacian
+from riskdesign.app.config import platoon_of
 from riskdesign.app.runner import build_graph, risks_of, write_csv, write_json
 
 __all__ = ["run", "evaluate_design", "write_design_outputs"]
 
 
+def _delays(config) -> np.ndarray:
+    """The delays a design is judged at: τ, or a delay interval's certification grid (``design.tau_grid``)."""
+    platoon = platoon_of(config)
+    if not platoon.is_interval:
+        return np.array([platoon.tau])
+    points = config.get("design", {}).get("tau_grid", rd.DesignOptions().tau_grid)
+    return np.linspace(platoon.tau_min, platoon.tau_max, points)
+
+
 def evaluate_design(weights, beta, config) -> dict:
-    """σ, true risks, Ξ and the minimum stability margin of ``weights`` at ``beta``."""
+    """σ, true risks, Ξ and the minimum stability margin of ``weights`` at ``beta``.
+
+    For a delay interval (a delay-robust ``optimize``) each σ_i is its largest
+    value on the interval's certification grid (the ``design.tau_grid`` delays
+    on which :func:`riskdesign.optimize` certifies the design), the margin the
+    smallest, and ``tau_worst`` the delay with the largest max σ: the
+    worst case over the interval, pair by pair.
+    """
     p = config["platoon"]
-    sigma = np.asarray(rd.sigma(weights, g=p["g"], tau=p["tau"], beta=beta))
+    delays = _delays(config)
     lam = np.linalg.eigvalsh(unchecked_laplacian(np.asarray(weights)))[1:]
-    margin = float(np.min(rd.stability_margin(lam * p["tau"], beta * p["tau"]))) if p["tau"] > 0 else float("inf")
-    return {"sigma": sigma, **risks_of(sigma, config), "xi": float(rd.effective_resistance(weights)),
-            "min_margin": margin, "beta": float(beta), "weights": weights}
+    sigmas = np.stack([np.asarray(rd.sigma(weights, g=p["g"], tau=float(tau), beta=beta)) for tau in delays])
+    margins = [float(np.min(rd.stability_margin(lam * tau, beta * tau))) if tau > 0 else float("inf")
+               for tau in delays]
+    sigma = np.max(sigmas, axis=0)
+    out = {"sigma": sigma, **risks_of(sigma, config), "xi": float(rd.effective_resistance(weights)),
+           "min_margin": min(margins), "beta": float(beta), "weights": weights}
+    if delays.size > 1:
+        out["tau_worst"] = float(delays[int(np.argmax(np.max(sigmas, axis=1)))])
+    return out
 
 
 def write_design_outputs(out_dir, stem, ev, config, *, extra_profiles=None) -> None:
