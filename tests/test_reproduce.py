@@ -116,3 +116,14 @@ def test_cli_help_exits_cleanly(capsys):
         rp.cli_reproduce(["--help"])
     assert exc.value.code == 0
     assert "--quick" in capsys.readouterr().out
+
+
+def test_reproduce_without_experiments_fails_before_writing_anything(tmp_path):
+    """An empty config folder is an error naming the folder (it once wrote an empty report and exited 0)."""
+    empty = tmp_path / "configs"
+    empty.mkdir()
+    with pytest.raises(ConfigError, match=r"config_dir: expected a folder with experiment configs .*found none in"):
+        rp.reproduce(tmp_path / "rep", quick=True, quiet=True, config_dir=empty)
+    with pytest.raises(ConfigError, match="found none in"):
+        rp.reproduce(tmp_path / "rep", quick=True, quiet=True, config_dir=tmp_path / "missing")
+    assert not (tmp_path / "rep").exists()

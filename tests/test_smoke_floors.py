@@ -6,7 +6,8 @@ also runs in the default suite.  Each check touches the feature that sets a
 floor (bare ``register_dataclass`` pytrees: jax 0.4.36; ``qmc.Sobol(rng=)``:
 scipy 1.15) and compares with something independent: the committed mpmath
 references of f, the tau -> 0 closed form 1/(2 lambda^2 beta), central finite
-differences, the Boole-Frechet bounds and the paper's hard limit sigma*.
+differences, the Boole-Frechet bounds, the paper's hard limit sigma* and scipy's
+SLSQP (the interior-point solver on a restricted mask).
 """
 
 from __future__ import annotations
@@ -74,6 +75,19 @@ def test_optimize_reaches_the_hard_limit_with_all_pairs():
                       options=rd.DesignOptions(progress=False))
     assert res.converged
     assert float(np.max(res.sigma)) == pytest.approx(float(rd.sigma_star(1.5, 0.1)), rel=1e-8)
+
+
+def test_the_interior_point_solver_reaches_slsqp_on_a_path_mask():
+    """A restricted mask runs the interior-point solver itself (all pairs is certified without a solve):
+    n = 6 path, max σ against scipy SLSQP on the epigraph with finite differences (tests/design_reference.py)."""
+    from design_reference import slsqp_max_sigma
+
+    n, platoon = 6, rd.Platoon(g=1.5, tau=0.1, d=0.5)
+    mask = np.asarray(rd.topologies.communication_range(n, 1), dtype=float)
+    res = rd.optimize(0.5 * mask, platoon, beta0=2.0, allowed=mask, options=rd.DesignOptions(progress=False))
+    ref = slsqp_max_sigma(mask, platoon, np.full(n - 1, 0.5), 2.0)
+    assert res.converged and res.n_iter > 0 and ref[3].success
+    assert float(np.max(res.sigma)) == pytest.approx(ref[0], rel=1e-6)
 
 
 def test_local_workers_run_units():

@@ -354,7 +354,11 @@ def plot_convergence(history, *, ax=None, title="interior-point convergence",
         ax.semilogy(it, positive(step), "x", ms=4, color="0.4", label=r"step length $\alpha$")
         ax.legend(fontsize=7)
     else:
-        ax.text(0.5, 0.5, empty_note, ha="center", va="center", wrap=True, transform=ax.transAxes)
+        import textwrap
+
+        # wrapped here: matplotlib's wrap=True wraps at the figure's edge, so centred text ran over the y-label
+        ax.text(0.5, 0.5, textwrap.fill(empty_note, 46), ha="center", va="center", fontsize=9,
+                transform=ax.transAxes)
         ax.set_xticks([])
         ax.set_yticks([])
     ax.set_xlabel("interior-point iteration $k$")
