@@ -53,6 +53,7 @@ import numpy as np
 
 from .._config import ensure_float64
 from ..kernel.core import DEFAULT_METHOD, raw_function
+from .graph import unchecked_laplacian
 from .spectral import divided_differences
 
 __all__ = ["Modes", "modes", "mode_values", "mode_functions", "gap_sigma", "gap_sigma_from", "gap_sigma_derivatives",
@@ -90,8 +91,7 @@ def modes(k, rows, cols, n: int) -> Modes:
     """
     k = jnp.asarray(k, dtype=jnp.float64)
     w = jnp.zeros((n, n), dtype=jnp.float64).at[rows, cols].set(k)
-    w = w + w.T
-    lap = jnp.diag(jnp.sum(w, axis=1)) - w
+    lap = unchecked_laplacian(w + w.T)
     shift = jax.lax.stop_gradient(jnp.maximum(jnp.trace(lap) / (n - 1), 1e-300))
     mu, q = jnp.linalg.eigh(lap - shift / n)
     q = q[:, 1:]
