@@ -163,7 +163,7 @@ def _beta_bounds(constraints: DesignConstraints, beta0: float):
 
 
 # --------------------------------------------------------------------------- problem
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
 class _Problem:
     """Everything fixed across the starts of one design problem."""
 
@@ -877,8 +877,7 @@ def _setup(weights0, platoon, beta0, objective, allowed, collision, detachment, 
     beta_lo, beta_hi = _beta_bounds(constraints, beta0)
     prob = _Problem(platoon=platoon, objective=objective, constraints=constraints, options=options, risk=risk,
                     mask=mask, rows=rows, cols=cols, beta0=beta0, beta_lo=beta_lo, beta_hi=beta_hi,
-                    pair_index=_pair_index(objective, n))
-    prob.collision, prob.detachment = collision, detachment
+                    pair_index=_pair_index(objective, n), collision=collision, detachment=detachment)
     prob.budget_vector()
     return prob, w0
 
