@@ -930,23 +930,27 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
     ``map_starts`` (see :func:`optimize`) runs the solves when there are several starts.
     """
     opts = prob.options
-    w_given, beta_given = _prepared_start(prob, w0)
     scale_mode = prob.constraints.parametrization == "scale"
     if scale_mode:
         # one common gain on the start's pattern: the problem itself is the uniform design
+        w_given, beta_given = _prepared_start(prob, w0)
         run = _solve_from(prob, w_given, beta_given, scale=True)
         return (run, "given"), [run], None
-    nlp, z0, lower, upper, p, _, solver_options = _build(prob, w_given, beta_given, False, scaled=False)
+    # the solver's shapes depend on the mask only: start compiling before the start is prepared (on the mask
+    # itself as a stand-in start: nothing is evaluated)
+    nlp, z0, lower, upper, p, _, solver_options = _build(prob, prob.mask.astype(np.float64), prob.beta0, False,
+                                                         scaled=False)
     # on a symmetric mask the uniform design may be the optimum: find it and try to certify it first (and
     # compile the solver only if that fails); elsewhere compile in the background while it is found on the host
     modes = _mask_modes(prob) if opts.uniform_guard else None
     symmetric = modes is not None and opts.n_starts == 1 and _gaps_tie(*modes)
+    if not symmetric:
+        prepare(nlp, z0, lower, upper, p, solver_options)
+    w_given, beta_given = _prepared_start(prob, w0)
     if symmetric:
         # compile σ (the uniform design's true value) and the certificate's program while Nelder–Mead runs
         in_background(lambda: _sigmas(prob, w_given, beta_given))
         in_background(lambda: point_program(nlp)(z0, p))
-    else:
-        prepare(nlp, z0, lower, upper, p, solver_options)
     uniform = _uniform(prob, modes) if opts.uniform_guard else None
     if symmetric:
         uniform = _certified(prob, uniform)

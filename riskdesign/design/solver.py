@@ -610,12 +610,18 @@ def prepare(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverO
         return
     progs = _cached_programs(nlp, options)
     st, bounds = _initial_state(nlp, options, z0, lower, upper, params)
-    good, z, f, c, cache = jax.eval_shape(progs.trial, st, bounds, params)
-    jobs = {"trial": (st, bounds, params),
-            "accept": (st, z, f, c, cache, bounds, params), "direction": (st, bounds, z, c)}
     quick = _quick_compile(int(z0.shape[0]))
+
+    def accept_arguments():
+        # traced in the compile thread: the trial point's shapes (its cache) are only needed by accept
+        good, z, f, c, cache = jax.eval_shape(progs.trial, st, bounds, params)
+        return st, z, f, c, cache, bounds, params
+
+    # trial points have the iterate's shapes: direction's trial arguments are the iterate's own
+    jobs = {"trial": lambda: (st, bounds, params), "accept": accept_arguments,
+            "direction": lambda: (st, bounds, st.point.z, st.point.c)}
     # the biggest program first, so that the two threads finish together
-    _PENDING[key] = {name: _pool().submit(lambda n=name: getattr(progs, n).lower(*jobs[n]).compile(
+    _PENDING[key] = {name: _pool().submit(lambda n=name: getattr(progs, n).lower(*jobs[n]()).compile(
                          compiler_options=quick.get(n)))
                      for name in ("accept", "trial", "direction")}
 
