@@ -113,11 +113,14 @@ def peers(mask, w0, beta0):
     return slsqp, lbfgsb
 
 
-def ours(mask, w0, beta0, tol=1e-8):
+def ours(mask, w0, beta0, tol=1e-8, guard=True):
+    """Warm wall time and result of rd.optimize; ``guard=False``: no uniform-gain guard, so the interior-point
+    solver runs from the given start even where the uniform design would be certified without a solve."""
     allowed = None if mask.all(where=~np.eye(mask.shape[0], dtype=bool)) else mask
-    rd.optimize(w0, PLATOON, beta0=beta0, allowed=allowed, options=rd.DesignOptions(tol=tol))   # compile
+    options = rd.DesignOptions(tol=tol, uniform_guard=guard)
+    rd.optimize(w0, PLATOON, beta0=beta0, allowed=allowed, options=options)   # compile
     start = time.perf_counter()
-    res = rd.optimize(w0, PLATOON, beta0=beta0, allowed=allowed, options=rd.DesignOptions(tol=tol))
+    res = rd.optimize(w0, PLATOON, beta0=beta0, allowed=allowed, options=options)
     return time.perf_counter() - start, res
 
 
@@ -130,6 +133,7 @@ def table_n20():
     for label, r in (("all pairs", None), ("range 2", 2)):
         mask, w0, beta0 = problem(20, r)
         t_ours, res = ours(mask, w0, beta0)
+        t_solver, res_solver = ours(mask, w0, beta0, guard=False)
         slsqp, lbfgsb = peers(mask, w0, beta0)
         reference = float(rd.sigma_star(G, TAU)) if r is None else min(res.sigma.max(), slsqp.best(), lbfgsb.best())
         ours_gap = res.sigma.max() / reference - 1
@@ -140,6 +144,11 @@ def table_n20():
         print(f"  {'method':<44}{'time to 1e-6':>14}{'best max σ / ref - 1':>24}{'evals':>8}{'ratio':>9}")
         print(f"  {'riskdesign.optimize (warm)':<44}{fmt_time(t_ours_to):>14}{ours_gap:>24.2e}"
               f"{res.n_evaluations:>8}{'1.0':>9}")
+        solver_gap = res_solver.sigma.max() / reference - 1
+        t_solver_to = t_solver if solver_gap <= TARGET else None
+        print(f"  {'  the same, solver only (uniform_guard=False)':<44}{fmt_time(t_solver_to):>14}"
+              f"{solver_gap:>24.2e}{res_solver.n_evaluations:>8}"
+              f"{'never' if t_solver_to is None else f'{t_solver / t_ours:.1f}':>9}")
         for name, clock in (("scipy SLSQP + jax.jacrev (epigraph)", slsqp),
                             ("scipy L-BFGS-B + jax.value_and_grad (max σ)", lbfgsb)):
             t = clock.time_to(reference)
@@ -148,6 +157,10 @@ def table_n20():
                   f"{ratio:>9}")
         print(f"  ours: {_how(res)}, KKT residual {res.kkt_residual:.1e}, "
               f"converged = {res.converged}, total wall {t_ours * 1e3:.1f} ms")
+        t_slsqp = slsqp.time_to(reference)
+        print(f"  solver only: {_how(res_solver)}, KKT residual {res_solver.kkt_residual:.1e}, converged = "
+              f"{res_solver.converged}; SLSQP / solver only = "
+              f"{'n/a' if t_slsqp is None or t_solver_to is None else f'{t_slsqp / t_solver:.1f}'}")
     return rows
 
 
