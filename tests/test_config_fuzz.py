@@ -87,7 +87,9 @@ def broken_configs(draw):
             _set(config, path, _DELETE)
             continue
         old = dict(_paths(config))[path]
-        value = draw(st.sampled_from(JUNK))
+        # a copy: JUNK's dicts are shared, and a later action writing into one (path + ("a",)) mutated JUNK
+        # itself -- a dict came to contain itself (RecursionError) and generation depended on earlier examples
+        value = copy.deepcopy(draw(st.sampled_from(JUNK)))
         _set(config, path, value)
         if isinstance(value, float) and math.isnan(value) and isinstance(old, (int, float)) \
                 and not isinstance(old, bool):
