@@ -164,3 +164,12 @@ def test_first_call_under_vmap_builds_the_table():
             "assert max(abs(float(o) / float(r) - 1) for o, r in zip(out, ref)) < 1e-6, (out, ref)\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+@pytest.mark.parametrize("s1, s2", [(0.5, 0.1), (0.2, 0.9), (0.3, 0.1), (0.4, 0.9)])
+def test_the_s2_derivative_at_the_table_ends_matches_the_lyapunov_kernel(s1, s2):
+    """At s2 = 0.1 and 0.9 exactly (inside the validity set) df/ds2 of the rational method agrees with the
+    exact Lyapunov kernel to the interpolation's accuracy (jnp.clip once gave half of it: -77 %)."""
+    rational = float(jax.grad(lambda s: rd.f(s1, s, method="rational"))(s2))
+    exact = float(jax.grad(lambda s: rd.f(s1, s, method="lyapunov"))(s2))
+    assert rational == pytest.approx(exact, rel=2e-4)

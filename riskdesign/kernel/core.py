@@ -19,8 +19,9 @@ Three evaluation methods share one interface:
 ``"rational"``
     the paper's Appendix A rational approximation with the pole corrected
     to the true boundary of S (:mod:`riskdesign.kernel.rational`): measured
-    max relative error 8.3e-8 on the corrected compact set
-    :math:`\bar S`; elsewhere inside S it falls back to the exact value.
+    max relative error 3.2e-7 on the corrected compact set
+    :math:`\bar S` (between table nodes near s2 = 0.1; 1.2e-8 for
+    0.2 <= s2 <= 0.5); elsewhere inside S it falls back to the exact value.
 """
 
 from __future__ import annotations

@@ -303,11 +303,20 @@ def _table_outside_traces() -> None:
         raise failure[0]
 
 
+def _into_table(s2):
+    """s2 clamped to the table [S2_MIN, S2_MAX] with derivative 1 at its ends.
+
+    Not ``jnp.clip``: its derivative is 1/2 at a bound (JAX splits max/min ties), and the ends are inside
+    the validity set -- df/ds2 at s2 = 0.1 came out 77 % low.
+    """
+    return jnp.where(s2 < S2_MIN, S2_MIN, jnp.where(s2 > S2_MAX, S2_MAX, s2))
+
+
 def _interpolate_alphas(s2):
     """Cubic Lagrange interpolation of the table at s2 (jit-able)."""
     grid, alphas = _table()
     step = grid[1] - grid[0]
-    t = (jnp.clip(s2, S2_MIN, S2_MAX) - S2_MIN) / step
+    t = (_into_table(s2) - S2_MIN) / step
     i = jnp.clip(jnp.floor(t).astype(int) - 1, 0, _N_TABLE - 4)
     u = t - i  # position relative to node i, in [1, 2] inside the table
     nodes = jnp.arange(4.0)
@@ -348,7 +357,7 @@ def f_rational_raw(s1, s2):
     -------
     jax.Array
         :math:`\tilde f` where :func:`rational_valid` holds (measured
-        :math:`\max\eta \approx 8\cdot 10^{-8}`, see ``docs/limits.md``);
+        :math:`\max\eta = 3.2\cdot 10^{-7}`, near s2 = 0.1, see ``docs/limits.md``);
         elsewhere the exact value from the Lyapunov method (the rational
         form is not accurate there: it has no :math:`1/s_1^2` blow-up control
         below 0.1 and the pole is too close above).  jit/vmap/grad-safe.
@@ -366,7 +375,7 @@ def f_rational_raw(s1, s2):
     """
     _table_outside_traces()
     valid = rational_valid(s1, s2)
-    s2c = jnp.clip(s2, S2_MIN, S2_MAX)
+    s2c = _into_table(s2)
     pole = max_stable_s1(s2c)
     s1c = jnp.where(valid, s1, 0.5 * (S1_MIN + pole - EDGE_GAP))
     alpha = _interpolate_alphas(s2c)
