@@ -402,7 +402,9 @@ def _probability_terms(sigma, sigma_v, horizon, count_initial, event, d, c, a, h
     check_value(horizon, "horizon", ">=0")
     u = _level(event, d, c, a, h, delta, level)
     distance = u - check_platoon_parameters(d=d)["d"]
-    terms = _rate_core(sigma, sigma_v, distance, _per_hour(time_unit)) * horizon
+    rate = _rate_core(sigma, sigma_v, distance, _per_hour(time_unit))
+    # ν T with T = 0 is 0 also for an unstable pair (ν = inf: inf * 0 was NaN); a NaN rate stays NaN
+    terms = jnp.where((horizon == 0) & ~jnp.isnan(rate), 0.0, rate * horizon)
     if count_initial:
         terms = terms + _initial_probability(sigma, distance, event)
     return terms
@@ -417,7 +419,9 @@ def event_probability_bound(sigma, sigma_v, *, horizon, count_initial=True, even
     sigma, sigma_v : array_like
         As in :func:`crossing_rate`.
     horizon : array_like, keyword-only
-        Length :math:`T \ge 0` of the window in **hours**.
+        Length :math:`T \ge 0` of the window in **hours**.  At :math:`T = 0`
+        the rate term is 0 also for an unstable pair (``sigma = inf``), whose
+        bound is then its initial probability 1/2 (0 without ``count_initial``).
     count_initial : bool, keyword-only
         ``True`` (default): bound :math:`P(\exists t \le T: y(t) \in C)` by
         :math:`P(y(0) \in C) + \nu T`; ``False``: bound the probability of at
