@@ -11,19 +11,16 @@ numpy Lagrange interpolation of the table (the definition of the interpolation s
 from __future__ import annotations
 
 import csv
-import functools
 import math
 import pathlib
-import warnings
 
 import jax
-import mpmath as mp
 import numpy as np
 import pytest
 import scipy.optimize
-from scipy.integrate import IntegrationWarning, quad
 
 import riskdesign as rd
+from quad_reference import scipy_reference
 from riskdesign.kernel import rational
 
 DATA = pathlib.Path(__file__).resolve().parent / "data"
@@ -48,59 +45,9 @@ def _fit_interval(s2):
     return 0.1, _boundary(s2) - 0.05
 
 
-# --- scipy.integrate.quad reference of f and df/ds1 (as in tests/test_strength_quadrature.py) ------------
-
-_R_OSC, _PERIODS = 40.0, 40
-_R_FAR = _R_OSC + 2 * math.pi * _PERIODS
-
-
-def _peaks(s1, s2):
-    """(Im, |Re|) of the roots of s^2 e^s + s1 (s2 + s) with Re > -2, 0 < Im < 40 (mpmath.findroot)."""
-    def g(s):
-        return s * s * mp.exp(s) + s1 * (s2 + s)
-
-    starts = [mp.mpc(-s1 * (1 - s2) / 2, math.sqrt(s1 * s2))] + [mp.mpc(-0.01, a / 10) for a in range(1, 16, 2)]
-    starts += [mp.mpc(-math.log(y * y / s1) if y > 2 else -0.5, y) for y in np.arange(2, _R_OSC, math.pi / 2)]
-    found = []
-    with mp.workdps(30):
-        for z in starts:
-            try:
-                s = mp.findroot(g, z)
-            except (ValueError, ZeroDivisionError):
-                continue
-            if s.real > -2 and 0 < abs(s.imag) < _R_OSC and all(abs(s - t) > 1e-12 for t in found):
-                found.append(s)
-    return [(float(abs(s.imag)), float(abs(s.real))) for s in found]
-
-
-@functools.lru_cache(maxsize=None)
 def _scipy_reference(s1, s2):
-    """(f, df/ds1) = 2 int_0^inf (1/D, d(1/D)/ds1) dr, breakpoints at the peaks, far tail in closed form.
-
-    Measured against the mpmath values of tests/data/f_reference_extra.csv: <= 4e-15 at its generic points.
-    """
-    points = {0.0, _R_OSC}
-    for width in (s2, math.sqrt(s1 * s2)):
-        points.update(k * width for k in (1, 3, 10, 30, 100, 300) if k * width < _R_OSC)
-    for omega, gamma in _peaks(s1, s2):
-        points.add(omega)
-        points.update(x for k in (1, 3, 10, 30, 100) for x in (omega - k * gamma, omega + k * gamma) if 0 < x < _R_OSC)
-    points = sorted(points) + [_R_OSC + 2 * math.pi * k for k in range(1, _PERIODS + 1)]
-
-    def integrand(r, kind):
-        re, im = s1 * s2 - r * r * math.cos(r), r * (s1 - r * math.sin(r))
-        d = re * re + im * im
-        return 1 / d if kind == 0 else -2 * (re * s2 + im * r) / d**2
-
-    big = _R_FAR
-    tails = (1 / (3 * big**3) + s1**2 / (5 * big**5) + 2 * s1 * math.cos(big) / big**5,
-             2 * s1 / (5 * big**5) + 2 * math.cos(big) / big**5)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IntegrationWarning)  # "roundoff detected": asked for 1.2e-14
-        return tuple(
-            2 * (math.fsum(quad(integrand, a, b, args=(kind,), epsabs=0, epsrel=1.2e-14, limit=500)[0]
-                           for a, b in zip(points[:-1], points[1:])) + tails[kind])
-            for kind in range(2))
+    """(f, df/ds1) by scipy.integrate.quad (tests/quad_reference.py)."""
+    return scipy_reference(s1, s2)[:2]
 
 
 def _points(s2_values, fractions=(0.0, 0.3, 0.7, 0.98)):
