@@ -50,9 +50,8 @@ def test_shortfall_measures_against_mpmath(eps):
     sigma = np.array([0.43, 1.7])
     for fn, ref in ((rd.shortfall_var, _var_mp), (rd.avar, _avar_mp), (rd.evar, _evar_mp)):
         expected = sigma * float(ref(eps))
-        # ndtri(1 - eps) loses ~1e-16/phi(z) to the rounding of 1 - eps: 1.2e-12 relative at eps = 1e-6
-        rtol = 1e-12 if eps > 1e-3 else 1e-10
-        np.testing.assert_allclose(np.asarray(fn(sigma, eps=eps)), expected, rtol=rtol, atol=1e-15)
+        # the quantile is -ndtri(eps) below 1/2: ndtri(1 - eps) lost 1.2e-12 relative at eps = 1e-6 to 1 - eps
+        np.testing.assert_allclose(np.asarray(fn(sigma, eps=eps)), expected, rtol=1e-13, atol=1e-15)
 
 
 def _t_collision(x, d, c):

@@ -106,7 +106,7 @@ def _tail_factors(eps: float) -> dict:
     """AVaR and EVaR of a N(0, 1) shortfall at level ε (:mod:`riskdesign.risk.tail`): σ times these."""
     from scipy.special import ndtri
 
-    z = float(ndtri(1.0 - eps))
+    z = -float(ndtri(eps)) if eps < 0.5 else float(ndtri(1.0 - eps))   # 1 - ε would round (1.2e-12 at 1e-6)
     return {"avar_factor": math.exp(-0.5 * z * z) / (math.sqrt(2.0 * math.pi) * eps),
             "evar_factor": math.sqrt(-2.0 * math.log(eps))}
 

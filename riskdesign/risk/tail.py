@@ -87,12 +87,22 @@ EVENTS = ("collision", "detachment")
 _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
 
+def _upper_quantile(eps, special=None):
+    """Φ⁻¹(1 - ε) without rounding 1 - ε: -Φ⁻¹(ε) for ε < 1/2 (Φ⁻¹(1 - ε) lost 1.2e-12 relative at ε = 1e-6).
+
+    ``special``: ``scipy.special`` for host floats (the cascades), else ``jax.scipy.special``'s ``ndtri``.
+    """
+    if special is not None:
+        return -special.ndtri(eps) if eps < 0.5 else special.ndtri(1.0 - eps)
+    return jnp.where(eps < 0.5, -ndtri(eps), ndtri(1.0 - eps))
+
+
 def _shortfall_var(eps):
-    return ndtri(1.0 - eps)
+    return _upper_quantile(eps)
 
 
 def _shortfall_avar(eps):
-    z = ndtri(1.0 - eps)
+    z = _upper_quantile(eps)
     return _INV_SQRT_2PI * jnp.exp(-0.5 * z * z) / eps
 
 
@@ -336,7 +346,7 @@ def _pair_on_event(b_cond, b_target, rho, eps):
 def _pair_on_value(z_cond, b_target, rho, eps):
     """P(A < b_t | B = z) and AVaR_eps(-A | B = z): the conditional law is N(rho z, 1 - rho^2)."""
     s = math.sqrt(max(1.0 - rho * rho, 0.0))
-    z_eps = scipy.special.ndtri(1.0 - eps)
+    z_eps = _upper_quantile(eps, scipy.special)
     probability = scipy.special.ndtr((b_target - rho * z_cond) / s) if s > 0 else float(rho * z_cond < b_target)
     return probability, -rho * z_cond + s * math.exp(-0.5 * z_eps**2) / math.sqrt(2 * math.pi) / eps
 
