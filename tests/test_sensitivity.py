@@ -179,3 +179,30 @@ def test_effective_resistance_and_gradient_against_the_public_function():
     e[rows[0], cols[0]] = e[cols[0], rows[0]] = 1e-6
     fd = (float(rd.effective_resistance(w + e)) - float(rd.effective_resistance(w - e))) / 2e-6
     assert float(grad[0]) == pytest.approx(fd, rel=1e-7)
+
+
+def test_lagrangian_hessian_of_the_smooth_lambda_max_bound_at_large_lambda_over_temperature():
+    """Λ_T = T log Σ exp(λ_j / T) with λ_max / T ≈ 1e4 (exp would overflow without the max shift): its link
+    Hessian against central differences of its exact gradient (lambda_max_bound)."""
+    w = GRAPHS["random"]() * 100.0
+    n = w.shape[0]
+    rows, cols = np.nonzero(np.triu(w, 1))
+    m = rows.size
+    temp = 0.05
+
+    def gradient(k):
+        return S.lambda_max_bound(S.modes(k, rows, cols, n), temp)[1]
+
+    gradient = jax.jit(gradient)
+    k0 = jnp.asarray(w[rows, cols])
+    step = 1e-4 * float(jnp.mean(k0))
+    fd = np.stack([(np.asarray(gradient(k0 + step * e)) - np.asarray(gradient(k0 - step * e))) / (2 * step)
+                   for e in np.eye(m)], axis=1)
+    md = S.modes(k0, rows, cols, n)
+    kernel = S.mode_functions2(md.lam, BETA, 1e-4, delayed=True)
+    sig, dk, db = S.gap_sigma_jacobian(md, rows, cols, G, BETA, 1e-4, delayed=True)
+    _, dlb = S.lambda_max_bound(md, temp)
+    h = np.asarray(S.lagrangian_hessian(md, rows, cols, G, sig, dk, db, kernel, jnp.zeros(n - 1), psi_lam=1.0,
+                                        lse_temperature=temp, dlam_dk=dlb))[:m, :m]
+    assert np.all(np.isfinite(h))
+    assert np.max(np.abs(h - fd)) <= 1e-5 * np.max(np.abs(fd))
