@@ -227,3 +227,13 @@ def test_cascade_given_the_event_with_perfect_correlation(variance):
     expected = sigma * scipy.stats.norm.pdf(w_eps) / (eps * mass)
     np.testing.assert_allclose(r.avar_forward, [expected], rtol=1e-7)
     np.testing.assert_allclose(r.avar_backward, [expected], rtol=1e-7)
+
+
+@pytest.mark.parametrize("eps", [1e-6, 0.003, 0.05, 0.31, 0.8])
+def test_gaussian_shortfall_factors_against_mpmath(eps):
+    """The host-float factors the optimizer uses: VaR (findroot), AVaR (quadrature), EVaR (Chernoff) by mpmath."""
+    from riskdesign.risk.tail import gaussian_shortfall_factors
+
+    got = gaussian_shortfall_factors(eps)
+    for key, ref in (("var", _var_mp), ("avar", _avar_mp), ("evar", _evar_mp)):
+        assert got[key] == pytest.approx(float(ref(eps)), rel=1e-13), key

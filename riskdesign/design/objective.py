@@ -404,13 +404,14 @@ def build_nlp(lay: Layout) -> NLP:
         weights = jax.grad(lagrangian)(cache.features)
         outer = jax.hessian(lagrangian)(cache.features)
         sigma, lam_w, xi_w = _split(weights, lay)[:3]
-        h_kb = lagrangian_hessian(cache.md, p["rows"], p["cols"], p["g"], cache.features[:lay.n - 1], dsig_dk, dsig_dbeta, kernel,
-                                  sigma, psi_xi=xi_w, psi_lam=lam_w, lse_temperature=p["lse_temperature"],
+        h_kb = lagrangian_hessian(cache.md, p["rows"], p["cols"], p["g"], cache.features[:lay.n - 1], dsig_dk,
+                                  dsig_dbeta, kernel, sigma, psi_xi=xi_w, psi_lam=lam_w,
+                                  lse_temperature=p["lse_temperature"],
                                   dlam_dk=cache.dlam_bound)
         if velocity is not None:
             sigma_v, dsv_dk, dsv_dbeta, kernel_v = velocity
-            h_kb = h_kb + lagrangian_hessian(cache.md, p["rows"], p["cols"], p["g"], sigma_v, dsv_dk, dsv_dbeta, kernel_v,
-                                             _split(weights, lay)[8])
+            h_kb = h_kb + lagrangian_hessian(cache.md, p["rows"], p["cols"], p["g"], sigma_v, dsv_dk, dsv_dbeta,
+                                             kernel_v, _split(weights, lay)[8])
         if lay.delayed:
             # the bound's own curvature in β (its Jacobian row is in feature_jac)
             bound_weight = _split(weights, lay)[7]

@@ -52,6 +52,7 @@ from ..kernel.stability import max_stable_s1
 from ..model.graph import as_weights, unchecked_laplacian
 from ..model.parameters import Platoon, resolve_platoon
 from ..risk.specs import Collision, Detachment
+from ..risk.tail import gaussian_shortfall_factors
 from . import feasibility
 from ..model.sensitivity import mode_values
 from .objective import Layout, build_nlp, objective_value, risk_cuts, risk_loads, unpack
@@ -104,11 +105,8 @@ def _risk_params(objective: Objective, collision, detachment, platoon: Platoon) 
 
 def _tail_factors(eps: float) -> dict:
     """AVaR and EVaR of a N(0, 1) shortfall at level ε (:mod:`riskdesign.risk.tail`): σ times these."""
-    from scipy.special import ndtri
-
-    z = -float(ndtri(eps)) if eps < 0.5 else float(ndtri(1.0 - eps))   # 1 - ε would round (1.2e-12 at 1e-6)
-    return {"avar_factor": math.exp(-0.5 * z * z) / (math.sqrt(2.0 * math.pi) * eps),
-            "evar_factor": math.sqrt(-2.0 * math.log(eps))}
+    factors = gaussian_shortfall_factors(eps)
+    return {"avar_factor": factors["avar"], "evar_factor": factors["evar"]}
 
 
 def _rate_constants(needs, collision, detachment, platoon) -> dict:

@@ -35,8 +35,9 @@ second-order error, and the epigraph lift charges the worst row's error —
 so a rejected first trial gets a **second-order correction** (IPOPT's SOC,
 Wächter & Biegler 2006, §2.4): the step for the rows shifted by the curvature
 error seen at that trial, with the same matrix.  Measured: n = 300 with
-range 3, 57 → 30 iterations; a curved 40-row minimax, 41 → 24.  μ follows the monotone Fiacco–McCormick rule of IPOPT (Wächter &
-Biegler, Math. Program. 106, 2006): :math:`\mu \leftarrow \max(\mu_{min},
+range 3, 57 → 30 iterations; a curved 40-row minimax, 41 → 24.  μ follows
+the monotone Fiacco–McCormick rule of IPOPT (Wächter & Biegler, Math.
+Program. 106, 2006): :math:`\mu \leftarrow \max(\mu_{min},
 \min(0.2\mu, \mu^{1.5}))` once the barrier KKT error is below 10μ.
 
 **Convergence measure.** The scaled KKT error (IPOPT's scalings
@@ -678,7 +679,7 @@ def solve(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverOpt
     recent = collections.deque(maxlen=_STALL_ITERATIONS + 1)   # (E_0, step) of the last accepted steps
 
     def take(candidate, trial):
-        """Accept an acceptable trial point: (new state, whether the solve ends); None if its derivatives are not finite."""
+        """Accept an acceptable trial point: (new state, whether the solve ends), or None (non-finite derivatives)."""
         new, finite = progs.accept(candidate, *trial, bounds, params)
         if not bool(finite):
             return None

@@ -80,7 +80,8 @@ from .._validation import as_float, check_option, check_value
 from ..errors import InvalidArgumentError
 from ..model.parameters import check_platoon_parameters
 
-__all__ = ["shortfall_var", "avar", "evar", "CascadeRisk", "cascade_risk", "OUTPUTS"]
+__all__ = ["shortfall_var", "avar", "evar", "gaussian_shortfall_factors", "CascadeRisk", "cascade_risk",
+           "OUTPUTS"]
 
 OUTPUTS = ("shortfall", "risk")
 EVENTS = ("collision", "detachment")
@@ -88,13 +89,31 @@ _INV_SQRT_2PI = 1.0 / math.sqrt(2.0 * math.pi)
 
 
 def _upper_quantile(eps, special=None):
-    """Φ⁻¹(1 - ε) without rounding 1 - ε: -Φ⁻¹(ε) for ε < 1/2 (Φ⁻¹(1 - ε) lost 1.2e-12 relative at ε = 1e-6).
+    """Φ⁻¹(1 - ε) without rounding 1 - ε: -Φ⁻¹(ε) for ε < 1/2 (Φ⁻¹(1 - ε) lost 1.2e-12 at ε = 1e-6).
 
     ``special``: ``scipy.special`` for host floats (the cascades), else ``jax.scipy.special``'s ``ndtri``.
     """
     if special is not None:
         return -special.ndtri(eps) if eps < 0.5 else special.ndtri(1.0 - eps)
     return jnp.where(eps < 0.5, -ndtri(eps), ndtri(1.0 - eps))
+
+
+def gaussian_shortfall_factors(eps: float) -> dict:
+    r"""VaR, AVaR and EVaR of a standard normal shortfall at level ε, as host floats (SciPy, no JAX program).
+
+    :math:`z = \Phi^{-1}(1-\varepsilon)`, AVaR :math:`= \varphi(z)/\varepsilon`, EVaR
+    :math:`= \sqrt{-2\ln\varepsilon}`; the measures of :math:`N(0, \sigma^2)` are σ times these (what
+    :func:`shortfall_var`, :func:`avar` and :func:`evar` compute in JAX).
+
+    Examples
+    --------
+    >>> f = gaussian_shortfall_factors(0.05)
+    >>> round(f["var"], 6), round(f["avar"], 6), round(f["evar"], 6)
+    (1.644854, 2.062713, 2.447747)
+    """
+    z = float(_upper_quantile(eps, scipy.special))
+    return {"var": z, "avar": math.exp(-0.5 * z * z) / (math.sqrt(2.0 * math.pi) * eps),
+            "evar": math.sqrt(-2.0 * math.log(eps))}
 
 
 def _shortfall_var(eps):
