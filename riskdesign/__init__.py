@@ -71,6 +71,7 @@ _EXPORTS = {
     "DirectedDesign": "design.directed",
     # simulation layer
     "simulate": "simulation.monte_carlo", "SimulationResult": "simulation.monte_carlo",
+    "SimulationOptions": "simulation.options",
     "empirical_sigma": "simulation.monte_carlo", "empirical_fraction": "simulation.monte_carlo",
     "discrete_stationary_sigma": "simulation.monte_carlo", "merge_simulations": "simulation.monte_carlo",
     # experiments and CLI layer

@@ -289,6 +289,42 @@ def test_argument_errors(over, error, match):
         run_small(**over)
 
 
+@pytest.mark.parametrize(
+    "over, error, match",
+    [
+        (dict(t_final=2.0), InvalidTypeError, r"simulate: unexpected keyword argument\(s\) \['t_final'\] \(the run "
+                                               r"options are \['t_end', 'dt', 'n_paths', 'seed'"),
+        (dict(options=rd.SimulationOptions(t_end=1.0, dt=0.01, n_paths=2, seed=0)), InvalidArgumentError,
+         r"simulate: expected the run options either as options= or as keywords, got both \(options and "
+         r"\['dt', 'n_paths', 'seed', 't_end'\]\)"),
+        (dict(check_stability="no"), InvalidTypeError, r"check_stability: expected True or False, got 'no'"),
+        (dict(divergence_bound=-1.0), InvalidArgumentError, r"divergence_bound: expected a value > 0, got -1.0"),
+        (dict(max_saved_bytes=0), InvalidArgumentError, r"max_saved_bytes: expected a value > 0, got 0.0"),
+        (dict(max_seconds=float("nan")), InvalidArgumentError, r"max_seconds: expected a time > 0 or None, got nan"),
+    ],
+)
+def test_run_option_errors(over, error, match):
+    """The run keywords are one thin layer over SimulationOptions: its checks, named, before any work."""
+    with pytest.raises(error, match=match):
+        run_small(**over)
+
+
+def test_options_object_and_keywords_are_the_same_run():
+    """options=SimulationOptions(...) and the same fields as keywords give bitwise the same result."""
+    w = complete_graph(1.0)[:3, :3]
+    platoon = rd.Platoon(g=1.0, tau=0.07, d=1.0)
+    opts = rd.SimulationOptions(t_end=2.0, dt=0.01, n_paths=4, seed=3, save_every=10)
+    a = rd.simulate(w, platoon, beta=0.5, options=opts)
+    b = rd.simulate(w, platoon, beta=0.5, t_end=2.0, dt=0.01, n_paths=4, seed=3, save_every=10)
+    assert np.array_equal(a.gaps, b.gaps) and np.array_equal(a.path_sum, b.path_sum)
+    assert a.seed == 3 and opts.burn_in == pytest.approx(0.2)
+    with pytest.raises(InvalidTypeError, match=r"options: expected a SimulationOptions, got dict"):
+        rd.simulate(w, platoon, beta=0.5, options=dict(t_end=2.0))
+    with pytest.raises(InvalidTypeError, match=r"simulate: missing keyword argument\(s\) \['seed'\] \(or give "
+                                              r"options=SimulationOptions\(...\)\)"):
+        rd.simulate(w, platoon, beta=0.5, t_end=2.0, dt=0.01, n_paths=4)
+
+
 def test_outside_S_refused_before_running_names_modes():
     # complete graph n = 3, k = 10: lambda = 30, lambda*tau = 2.1 > pi/2
     with pytest.raises(DivergenceError, match=r"unstable modes .*mode j=2: lambda_j\*tau=2\.1, beta\*tau=0\.035, margin=-0\.5"):

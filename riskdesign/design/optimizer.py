@@ -39,9 +39,8 @@ import functools
 import math
 import time
 import warnings
-from typing import Callable
+from typing import Callable, NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -54,12 +53,11 @@ from ..model.parameters import Platoon, resolve_platoon
 from ..risk.specs import Collision, Detachment
 from ..risk.tail import gaussian_shortfall_factors
 from . import feasibility
-from ..model.sensitivity import mode_values
+from .evaluation import laplacian_modes, modal_sigmas
 from .objective import Layout, build_nlp, objective_value, risk_cuts, risk_loads, unpack
 from .problem import DesignConstraints, DesignOptions, Objective, as_objective
 from .result import DesignResult
-from .solver import (STATUS, SolverOptions, certify, in_background, phase_one, point_program, prepare, quick_compiled,
-                     solve)
+from .solver import (STATUS, SolverOptions, certify, in_background, phase_one, point_program, prepare, solve)
 
 __all__ = ["optimize", "design_objective"]
 
@@ -234,40 +232,45 @@ def _params(prob: _Problem, k_start: np.ndarray, beta: float, lay: Layout, k_sca
     return p
 
 
-def _true_values(prob: _Problem, w: np.ndarray, beta: float, *, checked: bool = False):
-    """σ, Ξ and the true objective of a design (``checked``: through the public, validating :func:`riskdesign.sigma`)."""
-    sig, sig_v = _sigmas(prob, w, beta, checked=checked)
+class _Values(NamedTuple):
+    """A concrete design evaluated on the host (:func:`_true_values`)."""
+
+    sigma: np.ndarray
+    xi: float
+    value: float
+    sigma_v: np.ndarray | None
+
+
+def _true_values(prob: _Problem, w: np.ndarray, beta: float, *, checked: bool = False) -> _Values:
+    """σ, Ξ and the true objective of a design (``checked``: Assumption 1 validated first, as in :func:`riskdesign.sigma`).
+
+    σ through :func:`riskdesign.design.evaluation.modal_sigmas` (the values of
+    :func:`riskdesign.sigma`; one compiled mode-variance program shared with
+    the uniform search).
+    """
+    if checked:
+        as_weights(w)   # raises InvalidGraphError for a design that breaks Assumption 1
+    lam, u2 = laplacian_modes(w)
+    return _modal_values(prob, lam, u2, beta, total=float(np.sum(np.triu(w, 1))),
+                         link_cost=float(np.sum(prob.rho_links * w[prob.rows, prob.cols]))
+                         if prob.rho_links is not None else 0.0)
+
+
+def _modal_values(prob: _Problem, lam: np.ndarray, u2: np.ndarray, beta: float, *, total: float,
+                  link_cost: float) -> _Values:
+    """:func:`_true_values` from the design's non-zero modes, its Σk and its link cost Σρk."""
+    sig, sig_v = modal_sigmas(lam, u2, prob.platoon.g, beta, prob.tau, method=prob.options.method,
+                              velocity="rate" in prob.objective.quantities)
     if not np.all(np.isfinite(sig)):
-        return sig, math.inf, math.inf
+        return _Values(sig, math.inf, math.inf, sig_v)
+    xi = float(prob.n * np.sum(1.0 / lam))
     if sig_v is not None and np.any(sig > prob.risk["rate_cap"]):
         # the constraint σ_i <= Δ of the rate problem (objective.build_nlp): beyond it a loose platoon has few
         # crossings only because its gaps drift slowly around a mean inside the event set -- no design at all
-        return sig, _xi(w), math.inf
-    xi = _xi(w)
-    total = float(np.sum(np.triu(w, 1)))
+        return _Values(sig, xi, math.inf, sig_v)
     par = dict(prob.risk, temperature=prob.objective.temperature, mu=prob.objective.mu, rho=prob.objective.rho)
     value = float(objective_value(sig, xi, total, prob.objective.terms, par, prob.pair_index, xp=np, sigma_v=sig_v))
-    if prob.rho_links is not None:
-        value += float(np.sum(prob.rho_links * w[prob.rows, prob.cols]))
-    return sig, xi, value
-
-
-def _sigmas(prob: _Problem, w: np.ndarray, beta: float, *, checked: bool = False):
-    """σ and (for rate terms) the gap-rate σ_v of a design."""
-    from ..model.covariance import sigma as checked_sigma, sigma_unchecked
-
-    tau, g, method = prob.tau, prob.platoon.g, prob.options.method
-    if checked:
-        sig = np.asarray(checked_sigma(w, g=g, tau=tau, beta=beta, method=method))
-    else:
-        sig = np.asarray(sigma_unchecked(w, g, tau, beta, method))
-    sig_v = None
-    if "rate" in prob.objective.quantities:
-        from ..model.velocity import velocity_sigma_unchecked
-
-        sig_v = np.asarray(velocity_sigma_unchecked(w, g, tau, beta, "quadrature" if method == "quadrature"
-                                                    else "lyapunov"))
-    return sig, sig_v
+    return _Values(sig, xi, value + link_cost, sig_v)
 
 
 # ------------------------------------------------------------------------------ solve
@@ -362,7 +365,7 @@ def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale
     nlp, z0, lower, upper, p, lay, opts = _build(prob, w_start, beta_start, scale)
     res = solve(nlp, z0, lower, upper, p, opts)
     w, beta = _design_of(prob, res.z, lay, p)
-    _, _, value = _true_values(prob, w, beta)
+    value = _true_values(prob, w, beta).value
     f_scale = float(p["f_scale"])
     if not rescaled and math.isfinite(value) and _RESCALE[1] * f_scale <= value < _RESCALE[0] * f_scale:
         again = _solve_from(prob, w, beta, scale=scale, rescaled=True)
@@ -478,8 +481,7 @@ def _scale_objective(prob: _Problem, lay: Layout, p: dict, z0) -> dict:
     w = np.zeros((prob.n, prob.n))
     w[prob.rows, prob.cols] = np.asarray(k)
     w = w + w.T
-    sig, xi, value = _true_values(prob, w, float(beta))
-    _, sig_v = _sigmas(prob, w, float(beta))
+    sig, xi, value, sig_v = _true_values(prob, w, float(beta))
     scales, shifts = [], []
     for index in lay.max_terms:
         quantity = lay.terms[index][0].split("_", 1)[1]
@@ -487,8 +489,9 @@ def _scale_objective(prob: _Problem, lay: Layout, p: dict, z0) -> dict:
         # positive loads are scaled to 1 at the start; log-rate loads are shifted to 1 there
         scales.append(1.0 if quantity == "rate" else top)
         shifts.append(top - 1.0 if quantity == "rate" else 0.0)
-    p = dict(p, load_scale=jnp.asarray(scales) if scales else jnp.ones(0),
-             load_shift=jnp.asarray(shifts) if shifts else jnp.zeros(0),
+    # through NumPy: jnp.asarray of a list of floats compiles a conversion program (0.1 s cold)
+    p = dict(p, load_scale=jnp.asarray(np.asarray(scales, dtype=np.float64)),
+             load_shift=jnp.asarray(np.asarray(shifts, dtype=np.float64)),
              f_scale=max(abs(value), 1e-12) if math.isfinite(value) else 1.0)
     return p
 
@@ -504,9 +507,10 @@ def _uniform(prob: _Problem, modes: tuple | None = None) -> _Run:
     objective over it.  ``modes``: the mask's ``eigh`` (:func:`_mask_modes`) if
     the caller has it.  The design r A has the eigenvectors of the mask's
     Laplacian A and the eigenvalues r λ(A), so one eigendecomposition serves
-    the whole search and each evaluation is one compiled call
-    (:func:`_uniform_objective`); the value returned is re-evaluated like the
-    solver's designs (:func:`_true_values`).
+    the whole search and each evaluation is one call of the compiled mode
+    variances (:func:`riskdesign.design.evaluation.modal_sigmas`, the same
+    program as every other evaluation of a design); the value returned is
+    re-evaluated like the solver's designs (:func:`_true_values`).
     """
     unit = prob.mask.astype(np.float64)
     c = prob.constraints
@@ -540,13 +544,17 @@ def _uniform(prob: _Problem, modes: tuple | None = None) -> _Run:
         raise InvalidArgumentError("constraints: expected constraints that a uniform design on the allowed links "
                                    "can meet with the stability margin, got none (relax xi_max, the budgets, k_max "
                                    "or m_min)")
-    spec, data = _uniform_setup(prob, lam_unit, q_unit, r_lo, min(caps))
-    # ~200 host calls of a small program: compiled without LLVM's optimisations (measured at n = 10: compile
-    # 0.81 -> 0.52 s, the same 1.5 ms per call)
-    program = quick_compiled(_uniform_objective, (jnp.zeros(2), data), {"spec": spec})
+    # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
+    # each evaluation is one call of the compiled mode-variance program (design.evaluation)
+    lam_nz, u2 = lam_unit[1:], np.diff(q_unit[:, 1:], axis=0) ** 2
+    links = float(prob.rows.size)
+    link_cost = float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0
 
     def objective(x):
-        return float(program(jnp.asarray(x, dtype=jnp.float64), data))
+        r, beta = design(x)
+        if r is None or not r > 0:
+            return math.inf
+        return _modal_values(prob, r * lam_nz, u2, beta, total=r * links, link_cost=r * link_cost).value
 
     import scipy.optimize as so
 
@@ -680,52 +688,6 @@ def _certified(prob: _Problem, run: _Run) -> _Run:
                                multipliers=cert.y[:n_rows] if n_rows else None)
 
 
-def _uniform_setup(prob: _Problem, lam_unit, q_unit, r_lo: float, cap: float):
-    """Static key and data of :func:`_uniform_objective` (the mask's modes, bounds, risk constants)."""
-    spec = (prob.objective.terms, prob.pair_index, prob.options.method, prob.tau > 0,
-            "rate" in prob.objective.quantities, prob.free_beta)
-    par = dict(prob.risk, temperature=prob.objective.temperature, mu=prob.objective.mu, rho=prob.objective.rho)
-    data = {"lam": lam_unit[1:], "u2": np.diff(q_unit[:, 1:], axis=0) ** 2, "lam_max": float(lam_unit[-1]),
-            "r_lo": r_lo, "cap": cap, "beta0": prob.beta0, "beta_lo": prob.beta_lo, "beta_hi": prob.beta_hi,
-            "m_min": prob.constraints.m_min, "tau": prob.tau, "g": float(prob.platoon.g),
-            "links": float(prob.rows.size), "n": float(prob.n),
-            "link_cost": float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0, "par": par}
-    data = jax.tree_util.tree_map(lambda v: jnp.asarray(v, dtype=jnp.float64), data)
-    return spec, data
-
-
-@functools.partial(jax.jit, static_argnames="spec")
-def _uniform_objective(x, data, spec):
-    """The true objective of the uniform design of the search point x (``design`` in :func:`_uniform`); +inf if none.
-
-    Theorem 2 on the mask's modes, without the region test: the search
-    interval keeps every mode inside S with the margin.
-    """
-    terms, pair_index, method, delayed, velocity, free_beta = spec
-    beta = jnp.clip(data["beta0"] * jnp.exp(x[1]), data["beta_lo"], data["beta_hi"]) if free_beta else data["beta0"]
-    hi = data["cap"]
-    if delayed:
-        hi = jnp.minimum(hi, (max_stable_s1(beta * data["tau"]) - data["m_min"] * (1 + 1e-6))
-                         / (data["lam_max"] * data["tau"]))
-    r = data["r_lo"] + (hi - data["r_lo"]) / (1.0 + jnp.exp(-x[0]))
-    valid = (hi > data["r_lo"]) & (r > 0)
-    r_safe = jnp.where(valid, r, 1.0)
-    lam = r_safe * data["lam"]
-
-    def sig(kind):
-        phi = mode_values(lam, beta, data["tau"], method=method, delayed=delayed, kind=kind)
-        return jnp.abs(data["g"]) * jnp.sqrt(jnp.maximum(data["u2"] @ phi, 1e-300))
-
-    sigma = sig("position")
-    sigma_v = sig("velocity") if velocity else None
-    xi = data["n"] * jnp.sum(1.0 / lam)
-    value = objective_value(sigma, xi, r_safe * data["links"], terms, data["par"], pair_index, sigma_v=sigma_v)
-    value = value + r_safe * data["link_cost"]
-    if velocity:
-        valid = valid & jnp.all(sigma <= data["par"]["rate_cap"])
-    return jnp.where(valid & jnp.all(jnp.isfinite(sigma)) & jnp.isfinite(value), value, jnp.inf)
-
-
 def _certify_interval(prob: _Problem, w: np.ndarray, beta: float):
     """Worst objective over the delay interval's grid, where, and σ there (stability checked on the grid)."""
     lo, hi = prob.platoon.tau_min, prob.platoon.tau_max
@@ -733,7 +695,7 @@ def _certify_interval(prob: _Problem, w: np.ndarray, beta: float):
     worst, where, worst_sigma = -math.inf, hi, None
     for tau in grid:
         sub = dataclasses.replace(prob, platoon=prob.platoon.at(float(tau)))
-        sig, _, value = _true_values(sub, w, beta)
+        sig, _, value, _ = _true_values(sub, w, beta)
         if not math.isfinite(value) or feasibility.exact_margin(w, beta, float(tau)) < prob.constraints.m_min * 0.999:
             return math.inf, float(tau), sig
         if value > worst:
@@ -946,8 +908,7 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
         prepare(nlp, z0, lower, upper, p, solver_options)
     w_given, beta_given = _prepared_start(prob, w0)
     if symmetric:
-        # compile σ (the uniform design's true value) and the certificate's program while Nelder–Mead runs
-        in_background(lambda: _sigmas(prob, w_given, beta_given))
+        # compile the certificate's program while Nelder–Mead runs
         in_background(lambda: point_program(nlp)(z0, p))
     uniform = _uniform(prob, modes) if opts.uniform_guard else None
     if symmetric:
@@ -960,7 +921,7 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
         starts.append(("uniform", *_feasible(prob, uniform.w, uniform.beta, scale=False)))
         if opts.n_starts == 1:
             # one start: the better of the given design and the uniform design
-            _, _, given_value = _true_values(prob, w_given, beta_given)
+            given_value = _true_values(prob, w_given, beta_given).value
             starts = [starts[1]] if uniform.value < given_value else [starts[0]]
     rng = np.random.default_rng(opts.seed)
     mean = float(w_given[prob.rows, prob.cols].mean())
@@ -1005,7 +966,7 @@ def _finish(prob: _Problem, best, runs, uniform: _Run | None, start_time: float,
     elif not converged:
         _warn_unconverged(run, prob.options)
     w, beta = run.w, run.beta
-    sig, xi, value = _true_values(prob, w, beta, checked=True)
+    sig, xi, value, _ = _true_values(prob, w, beta, checked=True)
     platoon = prob.platoon
     collision = prob.collision.risk(sig, d=platoon.d) if prob.collision is not None and platoon.d else None
     detachment = prob.detachment.risk(sig, d=platoon.d) if prob.detachment is not None and platoon.d else None

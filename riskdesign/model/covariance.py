@@ -52,9 +52,9 @@ from ..kernel.stability import max_stable_s1, stability_margin
 __all__ = ["gap_covariance", "sigma", "sigma_unchecked", "modal_gap_moments", "effective_resistance", "mode_report", "ModeReport"]
 
 
-# eigenvalues below this fraction of the mean non-zero eigenvalue count as
-# zero: the graph is disconnected (possible for traced, unchecked weights)
-_ZERO_EIGENVALUE_RTOL = 1e-12
+#: eigenvalues below this fraction of the mean non-zero eigenvalue count as
+#: zero: the graph is disconnected (possible for traced, unchecked weights)
+ZERO_EIGENVALUE_RTOL = 1e-12
 
 
 def _finite_variance(lam, beta, tau, zero_tol, *, variance, method):
@@ -102,7 +102,7 @@ def modal_gap_moments(w, g, tau, beta, *, variance, method, output):
     """
     lap = unchecked_laplacian(w)
     n = lap.shape[0]
-    zero_tol = jax.lax.stop_gradient(_ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
+    zero_tol = jax.lax.stop_gradient(ZERO_EIGENVALUE_RTOL * jnp.abs(jnp.trace(lap)) / (n - 1))
     phi = functools.partial(_finite_variance, variance=variance, method=method)
     # summed from the modes' differences (laplacian_gap_function): no cancellation for weak links
     gap, lam = laplacian_gap_function(phi, lap, beta, tau, zero_tol, diagonal=output == "sigma")

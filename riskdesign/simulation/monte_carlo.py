@@ -57,7 +57,7 @@ from tqdm.auto import tqdm
 
 from .._config import ensure_float64
 from .._resources import check_memory, memory_limit
-from .._validation import as_float, check_integer, check_option, check_scalar, check_seed
+from .._validation import as_float, check_integer, check_option, check_scalar
 from ..errors import DivergenceError, InvalidArgumentError, InvalidTypeError, ResourceError
 from ..model.graph import as_weights, unchecked_laplacian
 from ..model.directed import as_directed_weights, directed_sigma, to_statespace
@@ -67,6 +67,7 @@ from ..model.parameters import Platoon, check_platoon_parameters, resolve_platoo
 from ..kernel.stability import in_stability_region, stability_margin
 from ..risk.specs import Collision, Detachment, resolve_events
 from ._noise import noise_key
+from .options import SimulationOptions, simulation_options
 from ._scan import MAX_CHUNK_STEPS, PACK, Consts, TileState, compiled_chunk, complex_pairs
 
 __all__ = [
@@ -1013,28 +1014,9 @@ def _initial_tiles(lap, x_hist, v_hist, d_vec, beta, plan, directed=False, lag=F
     return start, float(np.max(np.abs(np.diff(e_hist, axis=1)), initial=0))
 
 
-def _show_progress(progress, plan):
-    if progress is None:
-        return plan.seconds > _PROGRESS_AFTER_SECONDS
-    if not isinstance(progress, (bool, np.bool_)):
-        raise InvalidTypeError(f"progress: expected True, False or None, got {progress!r}")
-    return bool(progress)
-
-
-def _check_max_seconds(max_seconds):
-    if max_seconds is None:
-        return None
-    value = float(np.asarray(as_float(max_seconds, "max_seconds")))
-    if not value > 0:  # also NaN
-        raise InvalidArgumentError(f"max_seconds: expected a time > 0 or None, got {max_seconds!r}")
-    return value
-
-
-def _check_burn_in(burn_in, t_end):
-    value = 0.1 * t_end if burn_in is None else float(np.asarray(as_float(burn_in, "burn_in")))
-    if not 0 <= value < t_end:  # also NaN
-        raise InvalidArgumentError(f"burn_in: expected a time in [0, t_end = {t_end!r}), got {value!r}")
-    return value
+def _show_progress(progress: bool | None, plan) -> bool:
+    """The bar is shown when asked for, or (``None``) when the run is estimated to take more than 2 s."""
+    return plan.seconds > _PROGRESS_AFTER_SECONDS if progress is None else progress
 
 
 def _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batches, max_saved_bytes, max_seconds,
@@ -1059,12 +1041,9 @@ def _plan_checked(weights, n_paths, m, n_steps, burn_steps, save_every, n_batche
 _DEFAULT_EVENTS = {"c": 1.0, "a": 2.0, "h": 1.0}
 
 
-def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_paths, seed,
-             collision: Collision | None = None, detachment: Detachment | None = None,
-             g=None, tau=None, d=None, c=None, a=None, h=None, burn_in=None,
-             save_every=None, x0=None, v0=0.0, n_batches=20,
-             check_stability=True, divergence_bound=None, max_saved_bytes=2**30,
-             progress=None, max_seconds=None, eta=0.0, pin=None, path_range=None):
+def simulate(weights, platoon: Platoon | None = None, *, beta, options: SimulationOptions | None = None,
+             collision: Collision | None = None, detachment: Detachment | None = None, x0=None, v0=0.0,
+             eta=0.0, pin=None, path_range=None, g=None, tau=None, d=None, c=None, a=None, h=None, **run):
     r"""Simulate the platoon ``eq: sys0`` by Euler--Maruyama on many paths at once.
 
     Parameters
@@ -1082,17 +1061,15 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
         target gap d (:math:`d_i = i d`); or give the keywords ``g, tau, d``.
     beta : float or array_like (n,), keyword-only
         Position gain, or per-vehicle gains :math:`\beta_i` (directed route).
-    t_end, dt : float, keyword-only
-        Horizon and step; ``ceil(t_end/dt)`` steps are taken.
-    n_paths : int, keyword-only
-        Independent paths.
-    seed : int, keyword-only
-        Seed of the noise, an integer >= 0 (recorded in the result).
-    burn_in : float, optional, keyword-only
-        Time excluded from the streaming statistics; default ``0.1 * t_end``.
-    save_every : int or None, keyword-only
-        Save the gaps every ``save_every`` steps (plus t = 0); None keeps only
-        streaming statistics (memory independent of ``t_end``).
+    options : SimulationOptions, keyword-only
+        Horizon ``t_end``, step ``dt``, ``n_paths``, ``seed`` (recorded in
+        the result), ``burn_in``, ``save_every``, ``n_batches``,
+        ``check_stability``, ``divergence_bound``, ``max_saved_bytes``,
+        ``progress`` and ``max_seconds`` (see
+        :class:`~riskdesign.SimulationOptions`).
+    **run
+        Or the same fields as keywords (``t_end=..., dt=..., n_paths=...,
+        seed=...``): they build the :class:`~riskdesign.SimulationOptions`.
     x0, v0 : None, float, array_like or callable, keyword-only
         Initial functions on :math:`[-\tau, 0]`: a constant (scalar or (n,)),
         an (m+1, n) array on the grid :math:`-\tau, -\tau+\Delta t, \dots, 0`,
@@ -1106,24 +1083,6 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     g, tau, d, c, a, h : float, keyword-only
         Keyword conveniences instead of ``platoon``, ``collision`` and
         ``detachment``.
-    n_batches : int, keyword-only
-        Number of time batches after the burn-in (the batches of
-        :func:`empirical_sigma`; the last one may be shorter, and rounding to
-        whole chunks can add one).
-    check_stability : bool, keyword-only
-        Refuse parameters outside S (and unstable time steps) before running.
-    divergence_bound : float, optional, keyword-only
-        Stop when some :math:`|y_i - d|` exceeds it at a chunk end; default
-        ``1e4 * (d + initial gap deviation + max sigma_i)``.
-    max_saved_bytes : float, keyword-only
-        Refuse runs whose saved gaps would exceed this size.
-    progress : bool or None, keyword-only
-        Show a progress bar with the time left (``tqdm``, on stderr).  None
-        (default): only when the run is estimated to take more than 2 s.
-    max_seconds : float or None, keyword-only
-        Refuse, before anything is allocated, a run whose estimated time
-        exceeds this; None (default): no limit (the progress bar shows the
-        estimate; Ctrl-C stops the run cleanly).
     eta : float or array_like (n,), keyword-only
         Actuator lags :math:`\eta_i` (all 0: double integrators, default;
         all > 0: :math:`\eta\dot a = -a + u`, :math:`\dot v = a + g\xi`,
@@ -1185,6 +1144,13 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     >>> bool(np.all(np.abs(np.sqrt(res.gap_var) - 0.357) < 0.05))
     True
 
+The same run from typed objects (the keywords above build them):
+
+    >>> opts = rd.SimulationOptions(t_end=20.0, dt=0.01, n_paths=64, seed=0, save_every=100)
+    >>> again = rd.simulate(w, rd.Platoon(g=1.0, tau=0.1, d=1.0), beta=1.0, options=opts)
+    >>> bool(np.array_equal(again.gaps, res.gaps))
+    True
+
     A directed platoon (predecessor following, per-vehicle gains):
 
     >>> pf = rd.topologies.pf(3, 1.0)
@@ -1227,6 +1193,7 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
     ``n_batches``).  The streaming sums are float64 per path and batch.
     """
     ensure_float64()
+    options = simulation_options(options, run)
     platoon = resolve_platoon(platoon, g=g, tau=tau, d=d, what="simulate")
     c, a, h = resolve_events(collision, detachment, c=c, a=a, h=h, defaults=_DEFAULT_EVENTS)
     directed = _is_directed(weights, beta, pin, eta)
@@ -1239,25 +1206,19 @@ def simulate(weights, platoon: Platoon | None = None, *, beta, t_end, dt, n_path
         beta = float(model.beta[0]) if np.all(model.beta == model.beta[0]) else model.beta
     else:
         beta = float(p["beta"])
-    dt, t_end = check_scalar(dt, "dt", ">0"), check_scalar(t_end, "t_end", ">0")
-    n_paths, n_batches = check_integer(n_paths, "n_paths", low=1), check_integer(n_batches, "n_batches", low=1)
-    seed = check_seed(seed)
-    save_every = None if save_every is None else check_integer(save_every, "save_every", low=1)
+    o = options
+    dt, t_end, n_paths = o.dt, o.t_end, o.n_paths
     first_path, stop_path = _check_path_range(path_range, n_paths)
-    bound = None if divergence_bound is None else check_scalar(divergence_bound, "divergence_bound", ">0")
-    max_saved = check_scalar(max_saved_bytes, "max_saved_bytes", ">0")
-    max_seconds = _check_max_seconds(max_seconds)
     m = _delay_steps(tau, dt)
     n_steps = max(1, math.ceil(t_end / dt - _STEP_TOL * t_end / dt))
-    burn_in = _check_burn_in(burn_in, t_end)
-    burn_steps = min(int(math.ceil(burn_in / dt - _STEP_TOL)), n_steps - 1)
-    plan = _plan_checked(weights, stop_path - first_path, m, n_steps, burn_steps, save_every, n_batches, max_saved,
-                         max_seconds, validate=as_directed_weights if directed else as_weights,
+    burn_steps = min(int(math.ceil(o.burn_in / dt - _STEP_TOL)), n_steps - 1)
+    plan = _plan_checked(weights, stop_path - first_path, m, n_steps, burn_steps, o.save_every, o.n_batches,
+                         o.max_saved_bytes, o.max_seconds, validate=as_directed_weights if directed else as_weights,
                          run_paths=n_paths, first_path=first_path)
-    show_progress = _show_progress(progress, plan)
+    show_progress = _show_progress(o.progress, plan)
     return _simulate_planned(weights, plan, dict(g=g, tau=tau, beta=beta, d=d, c=c, a=a, h=h, dt=dt, pin=pin,
-                                                 run_paths=n_paths), seed,
-                             x0, v0, check_stability, bound, show_progress, model)
+                                                 run_paths=n_paths), o.seed,
+                             x0, v0, o.check_stability, o.divergence_bound, show_progress, model)
 
 
 def _simulate_planned(weights, plan, par, seed, x0, v0, check_stability, bound, show_progress, model=None):
