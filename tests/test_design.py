@@ -22,6 +22,7 @@ from hypothesis import given, settings, strategies as st
 
 import riskdesign as rd
 from riskdesign.design import optimizer as D
+from riskdesign.design import uniform as U
 from riskdesign.errors import (InvalidArgumentError, InvalidGraphError, InvalidTypeError, RiskDesignWarning,
                                UnstableError)
 from design_reference import best_uniform, slsqp_log_rate, slsqp_max_sigma
@@ -156,7 +157,7 @@ def test_the_uniform_path_design_is_not_certified():
     n = 8
     prob, _ = D._setup(0.5 * _path_mask(n), P, 2.0, "max_sigma", _path_mask(n), None, None, None, None,
                        g=None, tau=None, d=None)
-    uniform = D._certified(prob, D._uniform(prob))
+    uniform = D._certified(prob, U.best_uniform(prob))
     assert uniform.status == "uniform" and uniform.kkt > 1e-3
 
 
@@ -166,7 +167,7 @@ def test_the_uniform_path_design_is_not_certified():
     (rd.topologies.communication_range(7, 1), False), (rd.topologies.communication_range(7, 2), False)])
 def test_gaps_tie_exactly_when_uniform_designs_have_equal_sigma(mask, tie):
     lam, q = np.linalg.eigh(np.diag(mask.sum(1)) - mask.astype(float))
-    assert D._gaps_tie(lam, q) is tie
+    assert U.gaps_tie(lam, q) is tie
     # independent: σ of uniform designs through the public rd.sigma at several gains and β
     for r, beta in [(0.3, 1.5), (1.1, 2.5), (2.0, 4.0)]:
         sig = np.asarray(rd.sigma(r * mask.astype(float), g=1.0, tau=0.05, beta=beta))

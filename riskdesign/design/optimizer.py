@@ -12,7 +12,7 @@ How
 1. The start is restricted to the allowed links and scaled into S
    (:func:`riskdesign.design.feasibility.restore_into_s`).
 2. The **best uniform-gain design** on the same links (one common weight r
-   and β) is computed first: it is the natural start and the guard — the
+   and β, :mod:`riskdesign.design.uniform`) is computed first: it is the natural start and the guard — the
    returned design is never worse than it (a warning says so when the
    solver's design was, and the uniform one is returned).  On a symmetric
    mask (every uniform design has equal σ_i: all pairs, rings) it is first
@@ -39,7 +39,7 @@ import functools
 import math
 import time
 import warnings
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import jax.numpy as jnp
 import numpy as np
@@ -53,20 +53,15 @@ from ..model.parameters import Platoon, resolve_platoon
 from ..risk.specs import Collision, Detachment
 from ..risk.tail import gaussian_shortfall_factors
 from . import feasibility
-from .evaluation import laplacian_modes, modal_sigmas
+from .instance import HISTORY_COLUMNS, Instance, Run, true_values, xi_of
 from .objective import Layout, build_nlp, objective_value, risk_cuts, risk_loads, unpack
 from .problem import DesignConstraints, DesignOptions, Objective, as_objective
 from .result import DesignResult
+from .uniform import best_uniform, gaps_tie, mask_modes
 from .solver import (STATUS, SolverOptions, certify, in_background, phase_one, point_program, prepare, solve)
 
 __all__ = ["optimize", "design_objective"]
 
-#: largest estimated flop count of one exact Hessian, n (m n² + m² n), before BFGS is used instead.  Dense BFGS
-#: does not learn the curvature of these problems beyond a few hundred variables: measured (2026-12-18, loaded
-#: machine) n = 100 range 2: BFGS 500 iterations unconverged (KKT 2.7e-6) in 23 s, exact 27 iterations in 6.9 s
-#: with compilation; range 3: 500 unconverged in 28 s against 28 in 9.1 s; n = 300 range 3 (9.6e10 flops,
-#: ~4 s per Hessian): BFGS 500 unconverged (1.8e-5), exact converged in 69 iterations, 300 s, 1.2 GB
-_EXACT_HESSIAN_FLOPS = 1e11
 #: the same for one common gain (2-3 variables, where BFGS is cheap): ~0.3 s per Hessian at most
 _SCALE_EXACT_HESSIAN_FLOPS = 1e9
 _SAFE_EPS = 0.25  # stand-in ε of an unused risk term (keeps the unused branch finite)
@@ -159,62 +154,7 @@ def _beta_bounds(constraints: DesignConstraints, beta0: float):
 
 
 # --------------------------------------------------------------------------- problem
-@dataclasses.dataclass(frozen=True)
-class _Problem:
-    """Everything fixed across the starts of one design problem."""
-
-    platoon: Platoon
-    objective: Objective
-    constraints: DesignConstraints
-    options: DesignOptions
-    risk: dict
-    mask: np.ndarray
-    rows: np.ndarray
-    cols: np.ndarray
-    beta0: float
-    beta_lo: float
-    beta_hi: float
-    pair_index: int
-    collision: Collision | None = None
-    detachment: Detachment | None = None
-    rho_links: np.ndarray | None = None   # per-link cost weights (link budget reweighting)
-
-    @property
-    def n(self) -> int:
-        return self.mask.shape[0]
-
-    @property
-    def tau(self) -> float:
-        return float(self.platoon.tau_max)
-
-    @property
-    def free_beta(self) -> bool:
-        return not self.constraints.fix_beta
-
-    def layout(self, *, scale: bool, exact: bool) -> Layout:
-        c = self.constraints
-        return Layout(n=self.n, m=int(self.rows.size), scale=scale, free_beta=self.free_beta,
-                      delayed=self.tau > 0, method=self.options.method, terms=self.objective.terms,
-                      pair_index=self.pair_index, has_xi=c.xi_max is not None,
-                      vehicle_budget=c.vehicle_budget is not None, total_budget=c.total_budget is not None,
-                      exact_hessian=exact, velocity="rate" in self.objective.quantities)
-
-    def exact_affordable(self, limit: float = _EXACT_HESSIAN_FLOPS) -> bool:
-        n, m = self.n, self.rows.size
-        return n * (m * n * n + m * m * n) <= limit
-
-    def budget_vector(self) -> np.ndarray:
-        b = self.constraints.vehicle_budget
-        if b is None:
-            return np.ones(self.n)
-        vec = np.broadcast_to(np.asarray(b, dtype=np.float64), (self.n,)) if np.ndim(b) == 0 or len(b) == 1 \
-            else np.asarray(b, dtype=np.float64)
-        if vec.shape != (self.n,):
-            raise InvalidArgumentError(f"vehicle_budget: expected a number or {self.n} numbers, got {len(vec)}")
-        return vec
-
-
-def _params(prob: _Problem, k_start: np.ndarray, beta: float, lay: Layout, k_scale: float) -> dict:
+def _params(prob: Instance, k_start: np.ndarray, beta: float, lay: Layout, k_scale: float) -> dict:
     """The NLP's data for a start (scales chosen so that every variable and row is O(1))."""
     tau = prob.tau
     n = prob.n
@@ -232,68 +172,8 @@ def _params(prob: _Problem, k_start: np.ndarray, beta: float, lay: Layout, k_sca
     return p
 
 
-class _Values(NamedTuple):
-    """A concrete design evaluated on the host (:func:`_true_values`)."""
-
-    sigma: np.ndarray
-    xi: float
-    value: float
-    sigma_v: np.ndarray | None
-
-
-def _true_values(prob: _Problem, w: np.ndarray, beta: float, *, checked: bool = False) -> _Values:
-    """σ, Ξ and the true objective of a design (``checked``: Assumption 1 validated first, as in :func:`riskdesign.sigma`).
-
-    σ through :func:`riskdesign.design.evaluation.modal_sigmas` (the values of
-    :func:`riskdesign.sigma`; one compiled mode-variance program shared with
-    the uniform search).
-    """
-    if checked:
-        as_weights(w)   # raises InvalidGraphError for a design that breaks Assumption 1
-    lam, u2 = laplacian_modes(w)
-    return _modal_values(prob, lam, u2, beta, total=float(np.sum(np.triu(w, 1))),
-                         link_cost=float(np.sum(prob.rho_links * w[prob.rows, prob.cols]))
-                         if prob.rho_links is not None else 0.0)
-
-
-def _modal_values(prob: _Problem, lam: np.ndarray, u2: np.ndarray, beta: float, *, total: float,
-                  link_cost: float) -> _Values:
-    """:func:`_true_values` from the design's non-zero modes, its Σk and its link cost Σρk."""
-    sig, sig_v = modal_sigmas(lam, u2, prob.platoon.g, beta, prob.tau, method=prob.options.method,
-                              velocity="rate" in prob.objective.quantities)
-    if not np.all(np.isfinite(sig)):
-        return _Values(sig, math.inf, math.inf, sig_v)
-    xi = float(prob.n * np.sum(1.0 / lam))
-    if sig_v is not None and np.any(sig > prob.risk["rate_cap"]):
-        # the constraint σ_i <= Δ of the rate problem (objective.build_nlp): beyond it a loose platoon has few
-        # crossings only because its gaps drift slowly around a mean inside the event set -- no design at all
-        return _Values(sig, xi, math.inf, sig_v)
-    par = dict(prob.risk, temperature=prob.objective.temperature, mu=prob.objective.mu, rho=prob.objective.rho)
-    value = float(objective_value(sig, xi, total, prob.objective.terms, par, prob.pair_index, xp=np, sigma_v=sig_v))
-    return _Values(sig, xi, value + link_cost, sig_v)
-
-
 # ------------------------------------------------------------------------------ solve
-#: columns of a solve's history: scaled objective, KKT residual, barrier parameter, step length
-_HISTORY_COLUMNS = 4
-
-
-@dataclasses.dataclass
-class _Run:
-    """One solve from one start."""
-
-    w: np.ndarray
-    beta: float
-    value: float
-    kkt: float
-    status: str
-    iterations: int
-    evaluations: int
-    history: np.ndarray
-    multipliers: np.ndarray | None
-
-
-def _build(prob: _Problem, w_start: np.ndarray, beta_start: float, scale: bool, *, scaled: bool = True):
+def _build(prob: Instance, w_start: np.ndarray, beta_start: float, scale: bool, *, scaled: bool = True):
     """The NLP, scaled start, bounds, data and solver options of one solve.
 
     ``scaled=False`` leaves the objective and load scales at 1: the same
@@ -336,7 +216,7 @@ def _host_unpack(z, lay: Layout, p):
     return unpack(np.asarray(z), lay, host)
 
 
-def _design_of(prob: _Problem, z, lay: Layout, p):
+def _design_of(prob: Instance, z, lay: Layout, p):
     k, beta, _ = _host_unpack(z, lay, p)
     w = np.zeros((prob.n, prob.n))
     w[prob.rows, prob.cols] = np.asarray(k)
@@ -348,8 +228,8 @@ def _design_of(prob: _Problem, z, lay: Layout, p):
 _RESCALE = (0.1, 1e-6)
 
 
-def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale: bool = False,
-                rescaled: bool = False) -> _Run:
+def _solve_from(prob: Instance, w_start: np.ndarray, beta_start: float, *, scale: bool = False,
+                rescaled: bool = False) -> Run:
     """Run the interior-point solver from a start inside S (edges, or one common gain with ``scale``).
 
     The objective is scaled by its value at the start, so the tolerance on the
@@ -365,7 +245,7 @@ def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale
     nlp, z0, lower, upper, p, lay, opts = _build(prob, w_start, beta_start, scale)
     res = solve(nlp, z0, lower, upper, p, opts)
     w, beta = _design_of(prob, res.z, lay, p)
-    value = _true_values(prob, w, beta).value
+    value = true_values(prob, w, beta).value
     f_scale = float(p["f_scale"])
     if not rescaled and math.isfinite(value) and _RESCALE[1] * f_scale <= value < _RESCALE[0] * f_scale:
         again = _solve_from(prob, w, beta, scale=scale, rescaled=True)
@@ -384,12 +264,12 @@ def _solve_from(prob: _Problem, w_start: np.ndarray, beta_start: float, *, scale
         cert = certify(nlp, res.z, lower, upper, p)
         if cert.kkt <= prob.options.tol:
             kkt, status, y = float(cert.kkt), "converged", cert.y
-    return _Run(w=w, beta=beta, value=value, kkt=kkt, status=status, iterations=iters,
+    return Run(w=w, beta=beta, value=value, kkt=kkt, status=status, iterations=iters,
                 evaluations=int(res.evaluations), history=np.asarray(res.history)[: iters + 1],
                 multipliers=y[:n_rows] if n_rows else None)
 
 
-def _feasible(prob: _Problem, w: np.ndarray, beta: float, *, scale: bool):
+def _feasible(prob: Instance, w: np.ndarray, beta: float, *, scale: bool):
     """A strictly feasible start from (w, β): scaled into S, then into the budgets and Ξ ≤ Ξ_max.
 
     Scaling all weights by r multiplies the budgets' sums and λ_max by r and
@@ -402,7 +282,7 @@ def _feasible(prob: _Problem, w: np.ndarray, beta: float, *, scale: bool):
     k = w[prob.rows, prob.cols]
     lo, hi = 0.0, math.inf
     if c.xi_max is not None:
-        lo = max(lo, _xi(w) / c.xi_max)
+        lo = max(lo, xi_of(w) / c.xi_max)
     if c.k_min > 0:
         lo = max(lo, c.k_min / k.min())
     hi = min(hi, c.k_max / k.max())
@@ -427,12 +307,7 @@ def _feasible(prob: _Problem, w: np.ndarray, beta: float, *, scale: bool):
     return _design_of(prob, z, lay, p)
 
 
-def _xi(w: np.ndarray) -> float:
-    lam = np.linalg.eigvalsh(unchecked_laplacian(w))[1:]
-    return float(w.shape[0] * np.sum(1.0 / lam))
-
-
-def _hessian_kind(prob: _Problem, scale: bool) -> str:
+def _hessian_kind(prob: Instance, scale: bool) -> str:
     """Exact Hessian where one costs at most ~1e11 flops, dense BFGS up to ``dense_limit`` variables, else L-BFGS."""
     kind = prob.options.hessian
     if scale:
@@ -447,12 +322,12 @@ def _hessian_kind(prob: _Problem, scale: bool) -> str:
     return "dense" if _n_vars(prob, scale) <= prob.options.dense_limit else "lbfgs"
 
 
-def _n_vars(prob: _Problem, scale: bool) -> int:
+def _n_vars(prob: Instance, scale: bool) -> int:
     return (1 if scale else prob.rows.size) + int(prob.free_beta) + sum(
         1 for name, _ in prob.objective.terms if name.startswith("max_"))
 
 
-def _variables(prob: _Problem, lay: Layout, k_start, k_scale, beta):
+def _variables(prob: Instance, lay: Layout, k_start, k_scale, beta):
     """Start and bounds of the scaled variables (k / k_scale or r, β / β0, t)."""
     c = prob.constraints
     if lay.scale:
@@ -475,13 +350,13 @@ def _variables(prob: _Problem, lay: Layout, k_start, k_scale, beta):
     return tuple(jnp.asarray(np.concatenate(x)) for x in parts)
 
 
-def _scale_objective(prob: _Problem, lay: Layout, p: dict, z0) -> dict:
+def _scale_objective(prob: Instance, lay: Layout, p: dict, z0) -> dict:
     """Set the objective scale and the epigraph load scales from the start (so both are O(1))."""
     k, beta, _ = _host_unpack(z0, lay, p)
     w = np.zeros((prob.n, prob.n))
     w[prob.rows, prob.cols] = np.asarray(k)
     w = w + w.T
-    sig, xi, value, sig_v = _true_values(prob, w, float(beta))
+    sig, xi, value, sig_v = true_values(prob, w, float(beta))
     scales, shifts = [], []
     for index in lay.max_terms:
         quantity = lay.terms[index][0].split("_", 1)[1]
@@ -497,172 +372,7 @@ def _scale_objective(prob: _Problem, lay: Layout, p: dict, z0) -> dict:
 
 
 # ------------------------------------------------------------------------------ guards
-def _uniform(prob: _Problem, modes: tuple | None = None) -> _Run:
-    r"""The best design with one common weight r on every allowed link (and β): the guard and a start.
-
-    A two-variable problem (one with β fixed) solved on the host: for each β
-    the feasible r form an interval :math:`[r_{lo}, r_{hi}(\beta)]` (Ξ ≤ Ξ_max
-    below, budgets, k bounds and the stability margin above), mapped onto the
-    real line; Nelder–Mead (or Brent with β fixed) minimises the true
-    objective over it.  ``modes``: the mask's ``eigh`` (:func:`_mask_modes`) if
-    the caller has it.  The design r A has the eigenvectors of the mask's
-    Laplacian A and the eigenvalues r λ(A), so one eigendecomposition serves
-    the whole search and each evaluation is one call of the compiled mode
-    variances (:func:`riskdesign.design.evaluation.modal_sigmas`, the same
-    program as every other evaluation of a design); the value returned is
-    re-evaluated like the solver's designs (:func:`_true_values`).
-    """
-    unit = prob.mask.astype(np.float64)
-    c = prob.constraints
-    lam_unit, q_unit = modes if modes is not None else _mask_modes(prob)
-    lam_max = float(lam_unit[-1])
-    degree = unit.sum(axis=1)
-    r_lo = max(_xi(unit) / c.xi_max if c.xi_max is not None else 0.0, c.k_min)
-    caps = [c.k_max]
-    if c.vehicle_budget is not None:
-        caps.append(float(np.min(prob.budget_vector() / degree)))
-    if c.total_budget is not None:
-        caps.append(c.total_budget / float(prob.rows.size))
-    tau = prob.tau
-
-    def r_hi(beta):
-        hi = min(caps)
-        if tau > 0:
-            hi = min(hi, (float(max_stable_s1(beta * tau)) - c.m_min * (1 + 1e-6)) / (lam_max * tau))
-        return hi
-
-    def design(x):
-        beta = prob.beta0 if not prob.free_beta else float(np.clip(prob.beta0 * math.exp(x[1]), prob.beta_lo,
-                                                                    prob.beta_hi))
-        hi = r_hi(beta)
-        if not hi > r_lo:
-            return None, beta
-        return r_lo + (hi - r_lo) / (1.0 + math.exp(-x[0])), beta
-
-    r0, beta0 = design(np.zeros(2))
-    if r0 is None:
-        raise InvalidArgumentError("constraints: expected constraints that a uniform design on the allowed links "
-                                   "can meet with the stability margin, got none (relax xi_max, the budgets, k_max "
-                                   "or m_min)")
-    # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
-    # each evaluation is one call of the compiled mode-variance program (design.evaluation)
-    lam_nz, u2 = lam_unit[1:], np.diff(q_unit[:, 1:], axis=0) ** 2
-    links = float(prob.rows.size)
-    link_cost = float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0
-
-    def objective(x):
-        r, beta = design(x)
-        if r is None or not r > 0:
-            return math.inf
-        return _modal_values(prob, r * lam_nz, u2, beta, total=r * links, link_cost=r * link_cost).value
-
-    import scipy.optimize as so
-
-    if prob.free_beta:
-        res = so.minimize(objective, np.zeros(2), method="Nelder-Mead",
-                          options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 2000, "initial_simplex":
-                                   np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])})
-        x = res.x
-    else:
-        res = so.minimize_scalar(lambda u: objective(np.array([u, 0.0])), bounds=(-30.0, 30.0), method="bounded",
-                                 options={"xatol": 1e-10, "maxiter": 500})
-        x = np.array([res.x, 0.0])
-    nit, nfev = int(res.nit), int(res.nfev)
-    free = 2 if prob.free_beta else 1   # with β fixed only the gain coordinate moves
-    x_free, polish_evaluations = _newton_polish(lambda v: objective(np.concatenate([v, [0.0]])[:2]), x[:free])
-    x = np.concatenate([x_free, [0.0]])[:2]
-    nfev += polish_evaluations
-    r, beta = design(x)
-    # the reported value through the same evaluation as the solver's designs (the guard compares the two)
-    value = _true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
-    return _Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
-                evaluations=nfev, history=np.zeros((0, _HISTORY_COLUMNS)), multipliers=None)
-
-
-def _mask_modes(prob: _Problem) -> tuple:
-    """``eigh`` of the mask's Laplacian (unit weights): the modes of every uniform design."""
-    return np.linalg.eigh(unchecked_laplacian(prob.mask.astype(np.float64)))
-
-
-def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
-    """Newton steps with central differences on a 1- or 2-variable objective, kept while they lower it.
-
-    Nelder–Mead (and Brent) stop where function values stop resolving the
-    minimum, about sqrt(eps) ≈ 1e-8 from it in x; the KKT residual of the
-    uniform design (:func:`_certified`) is proportional to that distance.
-    Where the objective is smooth (on symmetric masks every σ_i ties, so the
-    maximum is a smooth function) Newton's method with a difference gradient
-    (step 1e-5: truncation and rounding errors both ~1e-11) and a difference
-    Hessian (step 1e-3) goes on to ~1e-11; where it is not (a kink of the
-    maximum) the first step fails to lower the objective (beyond round-off)
-    and x is kept.
-    Returns (x, evaluations).
-    """
-    x = np.asarray(x, dtype=np.float64)
-    count = 1
-    fx = fun(x)
-    if not math.isfinite(fx):
-        return x, count
-    for _ in range(steps):
-        grad, hess, used = _differences(fun, x, fx)
-        count += used
-        try:
-            if np.any(np.linalg.eigvalsh(hess) <= 0):
-                break
-            step = -np.linalg.solve(hess, grad)
-        except np.linalg.LinAlgError:
-            break
-        trial = x + step
-        f_trial = fun(trial)
-        count += 1
-        # within 1e-8 of the minimum a Newton step lowers f by ~1e-16 relative, below rounding: accept a change
-        # at round-off level (the solver does the same, solver._ROUNDOFF), or the last steps are never taken
-        if not f_trial <= fx + 4e-16 * abs(fx):
-            break
-        x, fx = trial, f_trial
-        if np.max(np.abs(step)) < 1e-12:
-            break
-    return x, count
-
-
-def _differences(fun: Callable, x: np.ndarray, fx: float, h_grad: float = 1e-5, h_hess: float = 1e-3):
-    """Central-difference gradient and Hessian of ``fun`` at x (1 or 2 variables); returns (g, H, evaluations)."""
-    dim = x.size
-    eye = np.eye(dim)
-    grad = np.array([(fun(x + h_grad * e) - fun(x - h_grad * e)) / (2 * h_grad) for e in eye])
-    hess = np.empty((dim, dim))
-    for i in range(dim):
-        hess[i, i] = (fun(x + h_hess * eye[i]) - 2 * fx + fun(x - h_hess * eye[i])) / h_hess**2
-        for j in range(i):
-            pp, pm = fun(x + h_hess * (eye[i] + eye[j])), fun(x + h_hess * (eye[i] - eye[j]))
-            mp, mm = fun(x - h_hess * (eye[i] - eye[j])), fun(x - h_hess * (eye[i] + eye[j]))
-            hess[i, j] = hess[j, i] = (pp - pm - mp + mm) / (4 * h_hess**2)
-    return grad, hess, 2 * dim + 2 * dim + 4 * dim * (dim - 1) // 2
-
-
-def _gaps_tie(lam: np.ndarray, q: np.ndarray) -> bool:
-    """Whether every uniform design r·A on the mask A gives equal σ_i (for all r and β).
-
-    σ_i² = g² Σ_j φ(rλ_j) u_ij² with u = D Q (the gaps' differences of the
-    mask's eigenvectors): equal for every φ iff, on every eigenvalue cluster
-    C (an eigenspace), Σ_{j∈C} u_ij² is the same for all gaps i — true on
-    symmetric masks (all pairs, a ring), where the uniform design can be the
-    optimum of the full problem (:func:`_certified`).
-    """
-    lam, q = lam[1:], q[:, 1:]
-    u2 = np.diff(q, axis=0) ** 2
-    scale = max(float(lam[-1]), 1e-300)
-    start = 0
-    for j in range(1, lam.size + 1):
-        if j == lam.size or lam[j] - lam[j - 1] > 1e-9 * scale:
-            sums = u2[:, start:j].sum(axis=1)
-            if np.ptp(sums) > 1e-9 * max(float(np.max(sums)), 1e-300):
-                return False
-            start = j
-    return True
-
-
-def _certified(prob: _Problem, run: _Run) -> _Run:
+def _certified(prob: Instance, run: Run) -> Run:
     """A design with its KKT residual as a point of the full problem (every allowed link free).
 
     :func:`~riskdesign.design.solver.certify` at the design (epigraph
@@ -688,14 +398,14 @@ def _certified(prob: _Problem, run: _Run) -> _Run:
                                multipliers=cert.y[:n_rows] if n_rows else None)
 
 
-def _certify_interval(prob: _Problem, w: np.ndarray, beta: float):
+def _certify_interval(prob: Instance, w: np.ndarray, beta: float):
     """Worst objective over the delay interval's grid, where, and σ there (stability checked on the grid)."""
     lo, hi = prob.platoon.tau_min, prob.platoon.tau_max
     grid = np.linspace(lo, hi, prob.options.tau_grid)
     worst, where, worst_sigma = -math.inf, hi, None
     for tau in grid:
         sub = dataclasses.replace(prob, platoon=prob.platoon.at(float(tau)))
-        sig, _, value, _ = _true_values(sub, w, beta)
+        sig, _, value, _ = true_values(sub, w, beta)
         if not math.isfinite(value) or feasibility.exact_margin(w, beta, float(tau)) < prob.constraints.m_min * 0.999:
             return math.inf, float(tau), sig
         if value > worst:
@@ -703,7 +413,7 @@ def _certify_interval(prob: _Problem, w: np.ndarray, beta: float):
     return worst, where, worst_sigma
 
 
-def _warn_unconverged(run: _Run, options: DesignOptions) -> None:
+def _warn_unconverged(run: Run, options: DesignOptions) -> None:
     advice = {
         "max_iter": f"raise options.max_iter (now {options.max_iter})",
         "line_search": "the line search stalled: try more starts (options.n_starts) or a looser options.tol",
@@ -835,14 +545,14 @@ def _setup(weights0, platoon, beta0, objective, allowed, collision, detachment, 
     mask = feasibility.allowed_mask(allowed, n)
     rows, cols = np.nonzero(np.triu(mask, 1))
     beta_lo, beta_hi = _beta_bounds(constraints, beta0)
-    prob = _Problem(platoon=platoon, objective=objective, constraints=constraints, options=options, risk=risk,
+    prob = Instance(platoon=platoon, objective=objective, constraints=constraints, options=options, risk=risk,
                     mask=mask, rows=rows, cols=cols, beta0=beta0, beta_lo=beta_lo, beta_hi=beta_hi,
                     pair_index=_pair_index(objective, n), collision=collision, detachment=detachment)
     prob.budget_vector()
     return prob, w0
 
 
-def _prepared_start(prob: _Problem, w0: np.ndarray):
+def _prepared_start(prob: Instance, w0: np.ndarray):
     """The given start restricted to the allowed links, reconnected and scaled into S."""
     c = prob.constraints
     w = np.where(prob.mask, np.clip(w0, 0.0, c.k_max), 0.0)
@@ -857,7 +567,7 @@ def _prepared_start(prob: _Problem, w0: np.ndarray):
     return _feasible(prob, w, prob.beta0, scale=prob.constraints.parametrization == "scale")
 
 
-def _solve_start(prob: _Problem, start) -> dict:
+def _solve_start(prob: Instance, start) -> dict:
     """The record of one start ``(label, w, β)``: the unit of work of a multistart.
 
     A dict of plain values (see :func:`_start_record`), so that a caller's
@@ -867,7 +577,7 @@ def _solve_start(prob: _Problem, start) -> dict:
     return _start_record(_solve_from(prob, w, beta), label)
 
 
-def _start_record(run: _Run, label: str) -> dict:
+def _start_record(run: Run, label: str) -> dict:
     """``run`` and its start's label as a dict of floats, strings and arrays (JSON-safe via ``to_jsonable``)."""
     return {"label": label, **dataclasses.asdict(run)}
 
@@ -876,15 +586,15 @@ def _run_of(record: dict) -> tuple:
     """(run, label) from a :func:`_start_record` record, also one read back from JSON (lists, "inf" strings)."""
     fields = {k: v for k, v in record.items() if k != "label"}
     multipliers = fields["multipliers"]
-    run = _Run(**{**fields, "w": np.asarray(fields["w"], dtype=float), "beta": float(fields["beta"]),
+    run = Run(**{**fields, "w": np.asarray(fields["w"], dtype=float), "beta": float(fields["beta"]),
                   "value": float(fields["value"]), "kkt": float(fields["kkt"]),
                   "iterations": int(fields["iterations"]), "evaluations": int(fields["evaluations"]),
-                  "history": np.asarray(fields["history"], dtype=float).reshape(-1, _HISTORY_COLUMNS),
+                  "history": np.asarray(fields["history"], dtype=float).reshape(-1, HISTORY_COLUMNS),
                   "multipliers": None if multipliers is None else np.asarray(multipliers, dtype=float)})
     return run, record["label"]
 
 
-def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None):
+def _best_run(prob: Instance, w0: np.ndarray, map_starts: Callable | None = None):
     """Solve from the starts (given, uniform, random) and keep the best; returns (best, runs, uniform).
 
     ``map_starts`` (see :func:`optimize`) runs the solves when there are several starts.
@@ -902,15 +612,15 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
                                                          scaled=False)
     # on a symmetric mask the uniform design may be the optimum: find it and try to certify it first (and
     # compile the solver only if that fails); elsewhere compile in the background while it is found on the host
-    modes = _mask_modes(prob) if opts.uniform_guard else None
-    symmetric = modes is not None and opts.n_starts == 1 and _gaps_tie(*modes)
+    modes = mask_modes(prob) if opts.uniform_guard else None
+    symmetric = modes is not None and opts.n_starts == 1 and gaps_tie(*modes)
     if not symmetric:
         prepare(nlp, z0, lower, upper, p, solver_options)
     w_given, beta_given = _prepared_start(prob, w0)
     if symmetric:
         # compile the certificate's program while Nelder–Mead runs
         in_background(lambda: point_program(nlp)(z0, p))
-    uniform = _uniform(prob, modes) if opts.uniform_guard else None
+    uniform = best_uniform(prob, modes) if opts.uniform_guard else None
     if symmetric:
         uniform = _certified(prob, uniform)
         if uniform.status == "converged":
@@ -921,7 +631,7 @@ def _best_run(prob: _Problem, w0: np.ndarray, map_starts: Callable | None = None
         starts.append(("uniform", *_feasible(prob, uniform.w, uniform.beta, scale=False)))
         if opts.n_starts == 1:
             # one start: the better of the given design and the uniform design
-            given_value = _true_values(prob, w_given, beta_given).value
+            given_value = true_values(prob, w_given, beta_given).value
             starts = [starts[1]] if uniform.value < given_value else [starts[0]]
     rng = np.random.default_rng(opts.seed)
     mean = float(w_given[prob.rows, prob.cols].mean())
@@ -951,7 +661,7 @@ def _with_progress(starts, progress: bool):
     return tqdm(starts, desc="optimize", unit="start", leave=False)
 
 
-def _finish(prob: _Problem, best, runs, uniform: _Run | None, start_time: float, *, relaxed=None) -> DesignResult:
+def _finish(prob: Instance, best, runs, uniform: Run | None, start_time: float, *, relaxed=None) -> DesignResult:
     run, label = best
     reason = run.status
     converged = reason == "converged"
@@ -966,7 +676,7 @@ def _finish(prob: _Problem, best, runs, uniform: _Run | None, start_time: float,
     elif not converged:
         _warn_unconverged(run, prob.options)
     w, beta = run.w, run.beta
-    sig, xi, value, _ = _true_values(prob, w, beta, checked=True)
+    sig, xi, value, _ = true_values(prob, w, beta, checked=True)
     platoon = prob.platoon
     collision = prob.collision.risk(sig, d=platoon.d) if prob.collision is not None and platoon.d else None
     detachment = prob.detachment.risk(sig, d=platoon.d) if prob.detachment is not None and platoon.d else None

@@ -1,0 +1,188 @@
+r"""The best uniform-gain design on the allowed links: the guard of :func:`riskdesign.optimize` and a start.
+
+Every uniform design r A (one common weight r on the links of the mask A,
+and β) has A's eigenvectors and the eigenvalues r λ(A), so one
+eigendecomposition serves the whole search (:func:`best_uniform`).  The
+returned design of :func:`riskdesign.optimize` is never worse than it, and on
+a symmetric mask (:func:`gaps_tie`: every uniform design has equal σ_i) it is
+the candidate that the driver certifies before compiling the solver.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from ..errors import InvalidArgumentError
+from ..kernel.stability import max_stable_s1
+from ..model.graph import unchecked_laplacian
+from .instance import HISTORY_COLUMNS, Instance, Run, modal_values, true_values, xi_of
+
+__all__ = ["best_uniform", "mask_modes", "gaps_tie"]
+
+
+def best_uniform(prob: Instance, modes: tuple | None = None) -> Run:
+    r"""The best design with one common weight r on every allowed link (and β): the guard and a start.
+
+    A two-variable problem (one with β fixed) solved on the host: for each β
+    the feasible r form an interval :math:`[r_{lo}, r_{hi}(\beta)]` (Ξ ≤ Ξ_max
+    below, budgets, k bounds and the stability margin above), mapped onto the
+    real line; Nelder–Mead (or Brent with β fixed) minimises the true
+    objective over it.  ``modes``: the mask's ``eigh`` (:func:`mask_modes`) if
+    the caller has it.  The design r A has the eigenvectors of the mask's
+    Laplacian A and the eigenvalues r λ(A), so one eigendecomposition serves
+    the whole search and each evaluation is one call of the compiled mode
+    variances (:func:`riskdesign.design.evaluation.modal_sigmas`, the same
+    program as every other evaluation of a design); the value returned is
+    re-evaluated like the solver's designs (:func:`true_values`).
+    """
+    unit = prob.mask.astype(np.float64)
+    c = prob.constraints
+    lam_unit, q_unit = modes if modes is not None else mask_modes(prob)
+    lam_max = float(lam_unit[-1])
+    degree = unit.sum(axis=1)
+    r_lo = max(xi_of(unit) / c.xi_max if c.xi_max is not None else 0.0, c.k_min)
+    caps = [c.k_max]
+    if c.vehicle_budget is not None:
+        caps.append(float(np.min(prob.budget_vector() / degree)))
+    if c.total_budget is not None:
+        caps.append(c.total_budget / float(prob.rows.size))
+    tau = prob.tau
+
+    def r_hi(beta):
+        hi = min(caps)
+        if tau > 0:
+            hi = min(hi, (float(max_stable_s1(beta * tau)) - c.m_min * (1 + 1e-6)) / (lam_max * tau))
+        return hi
+
+    def design(x):
+        beta = prob.beta0 if not prob.free_beta else float(np.clip(prob.beta0 * math.exp(x[1]), prob.beta_lo,
+                                                                    prob.beta_hi))
+        hi = r_hi(beta)
+        if not hi > r_lo:
+            return None, beta
+        return r_lo + (hi - r_lo) / (1.0 + math.exp(-x[0])), beta
+
+    r0, beta0 = design(np.zeros(2))
+    if r0 is None:
+        raise InvalidArgumentError("constraints: expected constraints that a uniform design on the allowed links "
+                                   "can meet with the stability margin, got none (relax xi_max, the budgets, k_max "
+                                   "or m_min)")
+    # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
+    # each evaluation is one call of the compiled mode-variance program (design.evaluation)
+    lam_nz, u2 = lam_unit[1:], np.diff(q_unit[:, 1:], axis=0) ** 2
+    links = float(prob.rows.size)
+    link_cost = float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0
+
+    def objective(x):
+        r, beta = design(x)
+        if r is None or not r > 0:
+            return math.inf
+        return modal_values(prob, r * lam_nz, u2, beta, total=r * links, link_cost=r * link_cost).value
+
+    import scipy.optimize as so
+
+    if prob.free_beta:
+        res = so.minimize(objective, np.zeros(2), method="Nelder-Mead",
+                          options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 2000, "initial_simplex":
+                                   np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])})
+        x = res.x
+    else:
+        res = so.minimize_scalar(lambda u: objective(np.array([u, 0.0])), bounds=(-30.0, 30.0), method="bounded",
+                                 options={"xatol": 1e-10, "maxiter": 500})
+        x = np.array([res.x, 0.0])
+    nit, nfev = int(res.nit), int(res.nfev)
+    free = 2 if prob.free_beta else 1   # with β fixed only the gain coordinate moves
+    x_free, polish_evaluations = _newton_polish(lambda v: objective(np.concatenate([v, [0.0]])[:2]), x[:free])
+    x = np.concatenate([x_free, [0.0]])[:2]
+    nfev += polish_evaluations
+    r, beta = design(x)
+    # the reported value through the same evaluation as the solver's designs (the guard compares the two)
+    value = true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
+    return Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
+                evaluations=nfev, history=np.zeros((0, HISTORY_COLUMNS)), multipliers=None)
+
+
+def mask_modes(prob: Instance) -> tuple:
+    """``eigh`` of the mask's Laplacian (unit weights): the modes of every uniform design."""
+    return np.linalg.eigh(unchecked_laplacian(prob.mask.astype(np.float64)))
+
+
+def _newton_polish(fun: Callable, x: np.ndarray, *, steps: int = 4) -> tuple:
+    """Newton steps with central differences on a 1- or 2-variable objective, kept while they lower it.
+
+    Nelder–Mead (and Brent) stop where function values stop resolving the
+    minimum, about sqrt(eps) ≈ 1e-8 from it in x; the KKT residual of the
+    uniform design (:func:`_certified`) is proportional to that distance.
+    Where the objective is smooth (on symmetric masks every σ_i ties, so the
+    maximum is a smooth function) Newton's method with a difference gradient
+    (step 1e-5: truncation and rounding errors both ~1e-11) and a difference
+    Hessian (step 1e-3) goes on to ~1e-11; where it is not (a kink of the
+    maximum) the first step fails to lower the objective (beyond round-off)
+    and x is kept.
+    Returns (x, evaluations).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    count = 1
+    fx = fun(x)
+    if not math.isfinite(fx):
+        return x, count
+    for _ in range(steps):
+        grad, hess, used = _differences(fun, x, fx)
+        count += used
+        try:
+            if np.any(np.linalg.eigvalsh(hess) <= 0):
+                break
+            step = -np.linalg.solve(hess, grad)
+        except np.linalg.LinAlgError:
+            break
+        trial = x + step
+        f_trial = fun(trial)
+        count += 1
+        # within 1e-8 of the minimum a Newton step lowers f by ~1e-16 relative, below rounding: accept a change
+        # at round-off level (the solver does the same, solver._ROUNDOFF), or the last steps are never taken
+        if not f_trial <= fx + 4e-16 * abs(fx):
+            break
+        x, fx = trial, f_trial
+        if np.max(np.abs(step)) < 1e-12:
+            break
+    return x, count
+
+
+def _differences(fun: Callable, x: np.ndarray, fx: float, h_grad: float = 1e-5, h_hess: float = 1e-3):
+    """Central-difference gradient and Hessian of ``fun`` at x (1 or 2 variables); returns (g, H, evaluations)."""
+    dim = x.size
+    eye = np.eye(dim)
+    grad = np.array([(fun(x + h_grad * e) - fun(x - h_grad * e)) / (2 * h_grad) for e in eye])
+    hess = np.empty((dim, dim))
+    for i in range(dim):
+        hess[i, i] = (fun(x + h_hess * eye[i]) - 2 * fx + fun(x - h_hess * eye[i])) / h_hess**2
+        for j in range(i):
+            pp, pm = fun(x + h_hess * (eye[i] + eye[j])), fun(x + h_hess * (eye[i] - eye[j]))
+            mp, mm = fun(x - h_hess * (eye[i] - eye[j])), fun(x - h_hess * (eye[i] + eye[j]))
+            hess[i, j] = hess[j, i] = (pp - pm - mp + mm) / (4 * h_hess**2)
+    return grad, hess, 2 * dim + 2 * dim + 4 * dim * (dim - 1) // 2
+
+
+def gaps_tie(lam: np.ndarray, q: np.ndarray) -> bool:
+    """Whether every uniform design r·A on the mask A gives equal σ_i (for all r and β).
+
+    σ_i² = g² Σ_j φ(rλ_j) u_ij² with u = D Q (the gaps' differences of the
+    mask's eigenvectors): equal for every φ iff, on every eigenvalue cluster
+    C (an eigenspace), Σ_{j∈C} u_ij² is the same for all gaps i — true on
+    symmetric masks (all pairs, a ring), where the uniform design can be the
+    optimum of the full problem (:func:`_certified`).
+    """
+    lam, q = lam[1:], q[:, 1:]
+    u2 = np.diff(q, axis=0) ** 2
+    scale = max(float(lam[-1]), 1e-300)
+    start = 0
+    for j in range(1, lam.size + 1):
+        if j == lam.size or lam[j] - lam[j - 1] > 1e-9 * scale:
+            sums = u2[:, start:j].sum(axis=1)
+            if np.ptp(sums) > 1e-9 * max(float(np.max(sums)), 1e-300):
+                return False
+            start = j
+    return True
