@@ -356,6 +356,45 @@ def test_link_budget_reports_its_gap_to_the_relaxation(base10):
     assert res.link_gap >= 0
 
 
+def _best_support_by_enumeration(mask, m):
+    """Exhaustive reference: the best design over every connected support of m allowed links."""
+    import itertools
+
+    n = mask.shape[0]
+    edges = [(i, j) for i in range(n) for j in range(i + 1, n) if mask[i, j]]
+    best = np.inf
+    for sub in itertools.combinations(edges, m):
+        a = np.zeros((n, n))
+        for i, j in sub:
+            a[i, j] = a[j, i] = 1.0
+        if not nx.is_connected(nx.from_numpy_array(a)):
+            continue
+        best = min(best, float(rd.optimize(0.5 * a, P, beta0=2.0, allowed=a).sigma.max()))
+    return best
+
+
+@pytest.mark.parametrize("m", [5, 6])
+def test_link_budget_finds_the_best_support_of_a_small_platoon(m):
+    """n = 6, range 2 (9 allowed links): a tree (m = 5) and one extra link (m = 6) against the best of every
+    connected support (enumeration; 126 and 84 supports, each optimised)."""
+    mask = np.asarray(rd.topologies.communication_range(6, 2), float)
+    res = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(max_links=m))
+    assert res.converged and res.n_edges == m
+    assert res.sigma.max() <= _best_support_by_enumeration(mask, m) * (1 + 1e-7)
+
+
+def test_link_budget_is_not_worse_than_the_path_it_may_use():
+    """n = 10, range 2, 9 links: the path (allowed, 9 links) reaches 0.3696 (its own optimum); the ℓ1 support
+    alone gave a tree with max σ 1.138 (review, 2026-12-24)."""
+    n = 10
+    mask = np.asarray(rd.topologies.communication_range(n, 2), float)
+    path = np.asarray(rd.topologies.path(n, 1.0))
+    on_path = rd.optimize(0.5 * path, P, beta0=2.0, allowed=path)
+    res = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(max_links=9))
+    assert res.converged and res.n_edges == 9
+    assert res.sigma.max() <= on_path.sigma.max() * (1 + 1e-9)
+
+
 @pytest.mark.slow
 def test_common_gain_lands_at_the_interior_optimum_of_a_dense_scan():
     """Example 1: W = r W0, β fixed, risk of pair (5, 6): the interior optimum of the scan (old result r = 2.376)."""

@@ -106,3 +106,23 @@ def test_one_program_serves_every_delay():
     assert compiled == []
     for tau, phi in zip(taus, got):
         np.testing.assert_allclose(phi, rd.mode_variance(lam, 2.0, tau), rtol=1e-14)
+
+
+@pytest.mark.parametrize("method, expected", [("lyapunov", "lyapunov"), ("quadrature", "quadrature"),
+                                              ("rational", "lyapunov")])
+def test_velocity_method_follows_f_except_for_the_rational_fit(method, expected):
+    """f_v has no rational fit (riskdesign.f_v's methods): the Lyapunov kernel stands in for it."""
+    from riskdesign.design.evaluation import velocity_method
+
+    assert velocity_method(method) == expected
+
+
+def test_nan_weights_give_one_nan_per_gap():
+    """NaN input: n - 1 NaN values (one per gap), like sigma_unchecked (rd.sigma refuses it), for σ and σ_v."""
+    from riskdesign.model.covariance import sigma_unchecked
+
+    w = np.array(rd.topologies.path(5, 1.0))
+    w[1, 2] = w[2, 1] = np.nan
+    s, sv = design_sigmas(w, 1.0, 0.1, 2.0, method="lyapunov", velocity=True)
+    ref = np.asarray(sigma_unchecked(w, 1.0, 0.1, 2.0))
+    assert s.shape == sv.shape == ref.shape == (4,) and np.all(np.isnan(s)) and np.all(np.isnan(ref))
