@@ -4,7 +4,7 @@ Peers (what a user with JAX would write): scipy's SLSQP on the epigraph form
 ``min t s.t. σ_i(k, β) <= t, stability margin >= m_min`` with the exact
 Jacobian of ``rd.sigma`` by ``jax.jacrev`` (jitted), and scipy's L-BFGS-B on
 the same objective ``max_i σ_i`` with ``jax.value_and_grad`` (jitted).  All
-three start from the same point; the peers' functions are compiled before
+three start from the same point; the peers' functions (and the clock's own jitted evaluation of each iterate) are compiled before
 the clock starts.  "Time to 1e-6" is the wall time until the objective is
 within 1e-6 (relative) of the reference value: σ* (Lemma 2, closed form)
 for all pairs, otherwise the best value any method reached.
@@ -91,10 +91,14 @@ def peers(mask, w0, beta0):
     z0 = np.concatenate([x0, [float(jnp.max(sig(jnp.asarray(x0)))) * 1.001]])
     cons_f(z0).block_until_ready(), cons_j(z0).block_until_ready(), max_vg(x0)[0].block_until_ready()
 
+    # the clock's own evaluation (max σ of the iterate, inside S?) jitted and compiled too: it is not the peer's work
+    progress = jax.jit(lambda z: (jnp.max(sig(z)), margin(z)))
+    jax.block_until_ready(progress(jnp.asarray(z0)))
     slsqp = Clock()
 
     def slsqp_cb(z):
-        slsqp.record(float(jnp.max(sig(jnp.asarray(z)))) if float(margin(jnp.asarray(z))) > -1e-3 else np.inf)
+        value, slack = progress(jnp.asarray(z))
+        slsqp.record(float(value) if float(slack) > -1e-3 else np.inf)
 
     so.minimize(lambda z: z[-1], z0, jac=lambda z: np.eye(1, m + 2, m + 1)[0], method="SLSQP", callback=slsqp_cb,
                 constraints=[{"type": "ineq", "fun": lambda z: np.asarray(cons_f(z)),
@@ -113,15 +117,22 @@ def peers(mask, w0, beta0):
     return slsqp, lbfgsb
 
 
+#: warm runs of rd.optimize per row; the median is reported (single runs varied 4x on the loaded machine)
+_WARM_RUNS = 5
+
+
 def ours(mask, w0, beta0, tol=1e-8, guard=True):
-    """Warm wall time and result of rd.optimize; ``guard=False``: no uniform-gain guard, so the interior-point
+    """Median warm wall time (of ``_WARM_RUNS``) and result of rd.optimize; ``guard=False``: no uniform-gain guard, so the interior-point
     solver runs from the given start even where the uniform design would be certified without a solve."""
     allowed = None if mask.all(where=~np.eye(mask.shape[0], dtype=bool)) else mask
     options = rd.DesignOptions(tol=tol, uniform_guard=guard)
     rd.optimize(w0, PLATOON, beta0=beta0, allowed=allowed, options=options)   # compile
-    start = time.perf_counter()
-    res = rd.optimize(w0, PLATOON, beta0=beta0, allowed=allowed, options=options)
-    return time.perf_counter() - start, res
+    times = []
+    for _ in range(_WARM_RUNS):
+        start = time.perf_counter()
+        res = rd.optimize(w0, PLATOON, beta0=beta0, allowed=allowed, options=options)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times)), res
 
 
 def fmt_time(t):
@@ -142,7 +153,7 @@ def table_n20():
         print(f"\nn = 20, {label}: reference max σ = {reference:.12f}"
               f"{' (σ*, Lemma 2)' if r is None else ' (best of all methods)'}")
         print(f"  {'method':<44}{'time to 1e-6':>14}{'best max σ / ref - 1':>24}{'evals':>8}{'ratio':>9}")
-        print(f"  {'riskdesign.optimize (warm)':<44}{fmt_time(t_ours_to):>14}{ours_gap:>24.2e}"
+        print(f"  {'riskdesign.optimize (warm, median of 5)':<44}{fmt_time(t_ours_to):>14}{ours_gap:>24.2e}"
               f"{res.n_evaluations:>8}{'1.0':>9}")
         solver_gap = res_solver.sigma.max() / reference - 1
         t_solver_to = t_solver if solver_gap <= TARGET else None

@@ -277,6 +277,45 @@ def test_delay_interval_design_is_stable_on_the_interval_and_beats_the_nominal_d
     assert worst["robust"] < worst["nominal"]               # the nominal design is worse (or unstable) at 0.15
 
 
+def test_delay_interval_design_beats_a_nominal_design_that_stays_stable():
+    """The nominal τ = 0.1 design with margin m_min = 0.5 is stable on all of [0.05, 0.15] (checked on a grid by
+    rd.sigma, finite) and feasible for the robust problem: the robust optimum's worst case must be lower."""
+    n = 10
+    mask = rd.topologies.communication_range(n, 2)
+    robust = rd.optimize(0.5 * mask, rd.Platoon(g=1.5, tau=(0.05, 0.15), d=0.5), beta0=2.0, allowed=mask)
+    nominal = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(m_min=0.5))
+    grid = np.linspace(0.05, 0.15, 101)
+    worst_nominal = max(float(np.max(rd.sigma(nominal.weights, g=1.5, tau=t, beta=nominal.beta))) for t in grid)
+    assert robust.converged and nominal.converged and np.isfinite(worst_nominal)
+    assert min(np.min(_margins(nominal.weights, nominal.beta, t)) for t in grid) > 1e-3
+    assert robust.worst_objective < worst_nominal * (1 - 1e-3)   # 0.3284 against 0.3576
+
+
+def test_the_compiled_solver_is_reused_across_starts_platoons_and_frontier_points():
+    """After one optimize on a mask, other starts, g, τ, β0, n_starts = 3 and frontier points on the same mask
+    compile nothing (jax's compile events counted)."""
+    import jax.monitoring
+
+    n = 8
+    mask = np.asarray(rd.topologies.communication_range(n, 2), float)
+    rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask)
+    compiled, listening = [], [True]
+
+    def listener(event, duration, **kwargs):
+        if listening[0] and event.endswith("backend_compile_duration"):
+            compiled.append(event)
+
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        rd.optimize(0.7 * mask, rd.Platoon(g=1.2, tau=0.12, d=0.5), beta0=2.5, allowed=mask)
+        rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, options=rd.DesignOptions(n_starts=3, seed=1))
+        front = rd.frontier(0.5 * mask, P, beta0=2.0, allowed=mask, values=[0.0, 1e-3, 1e-2])
+    finally:
+        listening[0] = False
+    assert compiled == []
+    assert len(front.designs) == 3 and bool(np.all(front.converged))
+
+
 # ------------------------------------------------------------------- flags and warnings
 def test_converged_is_false_with_a_warning_that_says_what_to_change():
     n = 8
