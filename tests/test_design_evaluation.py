@@ -126,3 +126,18 @@ def test_nan_weights_give_one_nan_per_gap():
     s, sv = design_sigmas(w, 1.0, 0.1, 2.0, method="lyapunov", velocity=True)
     ref = np.asarray(sigma_unchecked(w, 1.0, 0.1, 2.0))
     assert s.shape == sv.shape == ref.shape == (4,) and np.all(np.isnan(s)) and np.all(np.isnan(ref))
+
+
+def test_a_graph_whose_lambda_2_is_below_the_zero_tolerance_counts_as_disconnected():
+    """The documented rule (modal_gap_moments): λ_2 <= 1e-12 tr(L)/(n - 1) is zero.  Two strong pairs (weight
+    100) joined by 1e-11: λ_2 ≈ 1e-11 (mpmath) < 1.3e-10 → +inf, as rd.sigma; joined by 1e-6 → finite."""
+    for bridge, finite in ((1e-11, False), (1e-6, True)):
+        w = np.zeros((4, 4))
+        w[0, 1] = w[1, 0] = w[2, 3] = w[3, 2] = 100.0
+        w[1, 2] = w[2, 1] = bridge
+        lam2 = _mp_modes(w)[0][1]
+        assert bool(lam2 > 1e-12 * np.trace(np.diag(w.sum(1)) - w) / 3) == finite
+        s, sv = design_sigmas(w, 1.0, 0.001, 2.0, method="lyapunov", velocity=True)   # λ_max τ = 0.2: inside S
+        ref = np.asarray(rd.sigma(w, g=1.0, tau=0.001, beta=2.0))
+        assert bool(np.all(np.isfinite(s))) == bool(np.all(np.isfinite(sv))) == finite
+        assert bool(np.all(np.isfinite(ref))) == finite
