@@ -30,7 +30,6 @@ from __future__ import annotations
 import functools
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from ..kernel.core import mode_variance
@@ -115,8 +114,9 @@ def mode_variances(lam, beta: float, tau: float, *, method: str, velocity: bool 
     >>> phi.tolist()   # 1 / (2 λ² β) without delay
     [0.25]
     """
-    args = tuple(jnp.asarray(x, dtype=jnp.float64) for x in (np.atleast_1d(lam), beta, tau))
+    args = (np.atleast_1d(np.asarray(lam, dtype=np.float64)), np.float64(beta), np.float64(tau))
     program = quick_compiled(_mode_variances, args, {"method": method, "velocity": bool(velocity)})
+    # NumPy arguments straight to the executable: no device_put per call (this runs ~100 times in a search)
     phi, phi_v = program(*args)
     return np.asarray(phi), None if phi_v is None else np.asarray(phi_v)
 

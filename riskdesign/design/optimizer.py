@@ -620,7 +620,7 @@ def _best_run(prob: Instance, w0: np.ndarray, map_starts: Callable | None = None
     if symmetric:
         # compile the certificate's program while Nelder–Mead runs
         in_background(lambda: point_program(nlp)(z0, p))
-    uniform = best_uniform(prob, modes) if opts.uniform_guard else None
+    uniform = best_uniform(prob, modes, precise=symmetric) if opts.uniform_guard else None
     if symmetric:
         uniform = _certified(prob, uniform)
         if uniform.status == "converged":

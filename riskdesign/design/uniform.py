@@ -23,7 +23,7 @@ from .instance import HISTORY_COLUMNS, Instance, Run, modal_values, true_values,
 __all__ = ["best_uniform", "mask_modes", "gaps_tie"]
 
 
-def best_uniform(prob: Instance, modes: tuple | None = None) -> Run:
+def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = True) -> Run:
     r"""The best design with one common weight r on every allowed link (and β): the guard and a start.
 
     A two-variable problem (one with β fixed) solved on the host: for each β
@@ -84,20 +84,27 @@ def best_uniform(prob: Instance, modes: tuple | None = None) -> Run:
 
     import scipy.optimize as so
 
+    # precise: the design may be certified as the optimum (symmetric masks), whose KKT residual is proportional
+    # to its distance from the uniform optimum; otherwise it is a start and the guard, for which 1e-4 in x is
+    # ~1e-10 in the objective (measured at n = 20, range 1-3: 8e-11..1.4e-9 relative, 2.3-3x fewer evaluations)
+    xatol = 1e-10 if precise else 1e-4
     if prob.free_beta:
+        f0 = objective(np.zeros(2))
+        fatol = 1e-14 if precise else 1e-9 * (abs(f0) if math.isfinite(f0) else 1.0)
         res = so.minimize(objective, np.zeros(2), method="Nelder-Mead",
-                          options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 2000, "initial_simplex":
+                          options={"xatol": xatol, "fatol": fatol, "maxiter": 2000, "initial_simplex":
                                    np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])})
         x = res.x
     else:
         res = so.minimize_scalar(lambda u: objective(np.array([u, 0.0])), bounds=(-30.0, 30.0), method="bounded",
-                                 options={"xatol": 1e-10, "maxiter": 500})
+                                 options={"xatol": xatol, "maxiter": 500})
         x = np.array([res.x, 0.0])
     nit, nfev = int(res.nit), int(res.nfev)
-    free = 2 if prob.free_beta else 1   # with β fixed only the gain coordinate moves
-    x_free, polish_evaluations = _newton_polish(lambda v: objective(np.concatenate([v, [0.0]])[:2]), x[:free])
-    x = np.concatenate([x_free, [0.0]])[:2]
-    nfev += polish_evaluations
+    if precise:
+        free = 2 if prob.free_beta else 1   # with β fixed only the gain coordinate moves
+        x_free, polish_evaluations = _newton_polish(lambda v: objective(np.concatenate([v, [0.0]])[:2]), x[:free])
+        x = np.concatenate([x_free, [0.0]])[:2]
+        nfev += polish_evaluations
     r, beta = design(x)
     # the reported value through the same evaluation as the solver's designs (the guard compares the two)
     value = true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
