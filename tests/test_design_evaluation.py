@@ -130,8 +130,9 @@ def test_nan_weights_give_one_nan_per_gap():
 
 def test_a_graph_whose_lambda_2_is_below_the_zero_tolerance_counts_as_disconnected():
     """The documented rule (modal_gap_moments): λ_2 <= 1e-12 tr(L)/(n - 1) is zero.  Two strong pairs (weight
-    100) joined by 1e-11: λ_2 ≈ 1e-11 (mpmath) < 1.3e-10 → +inf, as rd.sigma; joined by 1e-6 → finite."""
-    for bridge, finite in ((1e-11, False), (1e-6, True)):
+    100) joined by 1e-11: λ_2 ≈ 1e-11 (mpmath) < 1.3e-10 → +inf, as rd.sigma; joined by 5e-10 (λ_2 ≈ 5e-10, just
+    above the tolerance) or 1e-6 → finite."""
+    for bridge, finite in ((1e-11, False), (5e-10, True), (1e-6, True)):
         w = np.zeros((4, 4))
         w[0, 1] = w[1, 0] = w[2, 3] = w[3, 2] = 100.0
         w[1, 2] = w[2, 1] = bridge
