@@ -179,6 +179,23 @@ def test_companion_form_of_a_mode_equals_state_space():   # the default run chec
     assert abs(float(companion[0, 0]) / float(rd.mode_variance(lam, beta, tau)) - 1) < 1e-10
 
 
+@pytest.mark.parametrize("f", [[[-0.5, -2.0, -2.0]], [[-1.0, -3.0, -3.0]]])
+@pytest.mark.parametrize("b", [[[1.0], [0.0], [0.0]], [[1.0], [0.0], [1.0]], [[0.3, 1.0], [1.0, 0.0], [-0.5, 2.0]]])
+def test_companion_form_with_noise_below_the_output_block(f, b):
+    """q = 3, noise on block 0 and output on block 2 (G strictly proper only after cancellation): against
+    scipy's Lyapunov solution at tau = 0.  Was NaN / "not_converged": the response built up from x_0 subtracted
+    two terms of size |omega| in the tail."""
+    import scipy.linalg
+
+    f, b = np.asarray(f), np.asarray(b)
+    h, c = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0], [1.0, -1.0, 0.5]])
+    a0, _ = companion_to_statespace(f, h)
+    ref = c @ scipy.linalg.solve_continuous_lyapunov(np.asarray(a0), -b @ b.T) @ c.T
+    info = companion_delay_covariance(f, h, b, c, 0.0, full_output=True)
+    assert float(info.status) == 0.0
+    assert rel(info.covariance, ref) < 1e-12
+
+
 @pytest.mark.slow
 def test_companion_form_equals_state_space():
     w = SYMMETRIC_GRAPHS["random"]
@@ -273,6 +290,42 @@ def test_rightmost_roots_of_a_mode_match_the_scalar_roots():
         mine = delay_rightmost_roots(*mode_system(lam, beta)[:2], tau, k=4)
         scalar = rd.rightmost_roots(lam, beta, tau, k=4)
         assert np.max(np.abs(mine[:4] - scalar[:4])) < 1e-10
+
+
+def test_forty_rightmost_roots_of_the_scalar_delay_equation_are_lambert_w_branches():
+    """x' = -x(t - 1): s e^s = -1, roots W_k(-1) (scipy.special.lambertw, k = -20..19).  k = 40 raised a raw
+    ValueError: e^{-z} overflowed for far-left collocation candidates inside the Newton refinement."""
+    from scipy.special import lambertw
+
+    roots = delay_rightmost_roots(np.array([[0.0]]), np.array([[-1.0]]), 1.0, k=40)
+    ref = np.array([lambertw(-1.0, k) for k in range(-20, 20)])
+    assert len(roots) == 40
+    assert np.max(np.abs(np.sort_complex(np.asarray(roots)) - np.sort_complex(ref))) < 1e-12
+
+
+def test_no_delayed_term_is_the_ordinary_system():
+    """A1 = 0, x' = -20 x + w at tau = 1: the root -20, stable, variance 1/40 by both methods (closed form).
+    Raised "0 resolvable roots" (roots, stability) and a JaxRuntimeError (lyapunov) for |A0 tau| >~ 20."""
+    a0, a1, b, c = np.array([[-20.0]]), np.zeros((1, 1)), np.ones((1, 1)), np.ones((1, 1))
+    assert np.allclose(delay_rightmost_roots(a0, a1, 1.0), [-20.0]) and delay_is_stable(a0, a1, 1.0)
+    for method in ("quadrature", "lyapunov"):
+        assert abs(float(rd.delay_covariance(a0, a1, b, c, 1.0, method=method)[0, 0]) - 1 / 40) < 1e-12
+
+
+def test_lyapunov_near_the_boundary_of_a_defective_platoon_is_nan_never_a_wrong_number():
+    """Predecessor following (one defective mode) 1e-4 below the boundary: the documented NaN of the Lyapunov
+    method, while the quadrature is finite and, at 1e-3, both agree (5e-11) -- never a finite wrong value."""
+    beta, tau = 0.5, 0.2
+    limit = float(rd.max_stable_s1(beta * tau)) / tau
+    for gap, both_finite in ((1e-3, True), (1e-4, False)):
+        w = rd.topologies.pf(3, (1 - gap) * limit)
+        quad = np.asarray(rd.directed_sigma(w, g=1.0, tau=tau, beta=beta))
+        lyap = np.asarray(rd.directed_sigma(w, g=1.0, tau=tau, beta=beta, method="lyapunov"))
+        assert np.all(np.isfinite(quad))
+        if both_finite:
+            assert rel(lyap, quad) < 1e-9
+        else:
+            assert np.all(np.isnan(lyap) | (np.abs(lyap / quad - 1) < 1e-9))
 
 
 def test_rightmost_roots_are_roots():

@@ -150,19 +150,33 @@ def _split_blocks(sys: CompanionSystem):
 
 
 class _Products(NamedTuple):
-    """Constant products used at every frequency (F_j B_l, H_j B_l, C_j B_l for l < j)."""
+    """Constant products used at every frequency.
+
+    ``fb, hb, cb``: F_j B_l, H_j B_l, C_j B_l for l < j (the response built up from x_0);
+    ``fb_down, hb_down, cb_down``: the same for j <= l <= q - 2 (built down from x_{q-1}).
+    """
 
     fb: tuple
     hb: tuple
     cb: tuple
+    fb_down: tuple
+    hb_down: tuple
+    cb_down: tuple
+
+
+def _pairs_up(q: int) -> list:
+    return [(j, l) for j in range(q) for l in range(j)]
+
+
+def _pairs_down(q: int) -> list:
+    return [(j, l) for j in range(q) for l in range(j, q - 1)]
 
 
 def _products(sys: CompanionSystem) -> _Products:
     f, h, b, c = _split_blocks(sys)
     q = len(f)
-    pairs = [(j, l) for j in range(q) for l in range(j)]
-    return _Products(tuple(f[j] @ b[l] for j, l in pairs), tuple(h[j] @ b[l] for j, l in pairs),
-                     tuple(c[j] @ b[l] for j, l in pairs))
+    up, down = _pairs_up(q), _pairs_down(q)
+    return _Products(*(tuple(m[j] @ b[l] for j, l in pairs) for pairs in (up, down) for m in (f, h, c)))
 
 
 def _characteristic(sys: CompanionSystem, s, e):
@@ -181,25 +195,45 @@ def _lu_phase(lu, piv):
     return jnp.sum(jnp.angle(jnp.diagonal(lu, axis1=-2, axis2=-1)), axis=-1) + jnp.pi * swaps
 
 
-def _response(sys: CompanionSystem, prods: _Products, omega, select: bool):
-    """G(i omega) (p, m) and arg det P(i omega) at one frequency."""
+def _response(sys: CompanionSystem, prods: _Products, omega, select: bool, scale):
+    r"""G(i omega) (p, m) and arg det P(i omega) at one frequency.
+
+    Up to the system's frequency ``scale`` the blocks are built up from x_0
+    (:math:`x_j = s^j x_0 - \sum_{l<j} s^{j-1-l} B_l`), beyond it down from
+    x_{q-1} (:math:`x_j = (x_{j+1} + B_j)/s`, with
+    :math:`P x_{q-1} = s^{q-1}B_{q-1} + \sum_{j\le l\le q-2} s^{q-2-l+j} R_j B_l`):
+    at large ω the upward form subtracts two terms of size |ω| |C_j B_l| whose
+    difference decays (G is strictly proper), and its rounding error would
+    grow like ε|ω| and never let the tail converge (noise on block 0, output
+    on block 2 of a q = 3 system); the downward form only divides by s.
+    """
     f, h, b, c = _split_blocks(sys)
     q, _ = _order(sys)
     s = 1j * omega
     e = jnp.exp(-s * sys.tau)
     lu, piv = jax.scipy.linalg.lu_factor(_characteristic(sys, s, e))
-    pairs = [(j, l) for j in range(q) for l in range(j)]
+    phase = _lu_phase(lu, piv)
     rhs = sum((s ** (q - 1 - l)) * b[l] for l in range(q))
-    for k, (j, l) in enumerate(pairs):
+    for k, (j, l) in enumerate(_pairs_up(q)):
         rhs = rhs - (s ** (j - 1 - l)) * (prods.fb[k] + e * prods.hb[k])
-    x0 = jax.scipy.linalg.lu_solve((lu, piv), rhs.astype(jnp.complex128))
-    if select:
-        return x0[: sys.C.shape[0]], _lu_phase(lu, piv)
-    out_rows = sum((s**j) * c[j] for j in range(q))
-    g = out_rows @ x0
-    for k, (j, l) in enumerate(pairs):
-        g = g - (s ** (j - 1 - l)) * prods.cb[k]
-    return g, _lu_phase(lu, piv)
+    if select or q == 1:
+        x0 = jax.scipy.linalg.lu_solve((lu, piv), rhs.astype(jnp.complex128))
+        return (x0[: sys.C.shape[0]] if select else sys.C @ x0), phase
+    top = (s ** (q - 1)) * b[q - 1]
+    for k, (j, l) in enumerate(_pairs_down(q)):
+        top = top + (s ** (q - 2 - l + j)) * (prods.fb_down[k] + e * prods.hb_down[k])
+    both = jax.scipy.linalg.lu_solve((lu, piv), jnp.concatenate([rhs, top], axis=1).astype(jnp.complex128))
+    m = b[0].shape[1]
+    x0, x_top = both[:, :m], both[:, m:]
+    g_up = sum((s**j) * c[j] for j in range(q)) @ x0
+    for k, (j, l) in enumerate(_pairs_up(q)):
+        g_up = g_up - (s ** (j - 1 - l)) * prods.cb[k]
+    far = jnp.abs(omega) > scale
+    u = 1.0 / jnp.where(far, s, 1j * scale)   # the unused branch never divides by zero
+    g_down = sum((u ** (q - 1 - j)) * c[j] for j in range(q)) @ x_top
+    for k, (j, l) in enumerate(_pairs_down(q)):
+        g_down = g_down + (u ** (l - j + 1)) * prods.cb_down[k]
+    return jnp.where(far, g_down, g_up), phase
 
 
 # jaxlib's batched LAPACK kernels (0.10.x: LU, triangular solve) split a batch over XLA's
@@ -217,11 +251,12 @@ _LAPACK_INLINE_COST = 200_000
 def _lapack_batch(sys: CompanionSystem) -> int:
     """Largest number of frequencies per batched LAPACK call that runs inline."""
     q, nb = _order(sys)
-    cols = max(nb, sys.B.shape[1], sys.C.shape[0])
+    # q > 1 solves for x_0 and x_{q-1} at once (2 m right-hand sides, _response)
+    cols = max(nb, sys.B.shape[1] * (2 if q > 1 else 1), sys.C.shape[0])
     return max(1, (_LAPACK_INLINE_COST - 1) // (3 * nb * nb * cols))
 
 
-def _responses(sys: CompanionSystem, prods: _Products, omega, select: bool):
+def _responses(sys: CompanionSystem, prods: _Products, omega, select: bool, scale):
     """_response at every entry of a (panels, nodes) frequency array.
 
     One flat ``vmap`` when the batch is small enough for the LAPACK kernels to run
@@ -229,7 +264,7 @@ def _responses(sys: CompanionSystem, prods: _Products, omega, select: bool):
     """
     flat = omega.ravel()
     batch = _lapack_batch(sys)
-    fun = partial(_response, sys, prods, select=select)
+    fun = partial(_response, sys, prods, select=select, scale=scale)
     if flat.shape[0] <= batch:
         g, phase = jax.vmap(fun)(flat)
     else:
@@ -377,7 +412,7 @@ class _PanelData(NamedTuple):
 def _evaluate_panels(sys, prods, coeffs, a, b, scale, c, cfg: QuadratureConfig):
     """Integrals, error estimates and phase data of the panels [a, b] (in t)."""
     omega, w15, w7 = _panel_nodes(a, b, scale)
-    g, phase = _responses(sys, prods, omega, cfg.select)
+    g, phase = _responses(sys, prods, omega, cfg.select, scale)
     ref = _reference_at(omega, sys.tau, c, cfg.reference_order)
     g_ref = jnp.einsum("kna,apm->knpm", ref, coeffs.astype(jnp.complex128))
     # Re(G G^* - G_K G_K^*) at every node
@@ -566,7 +601,7 @@ def _fixed_node_covariance(sys: CompanionSystem, a, b, count, scale, c, cfg: Qua
         live = (start + jnp.arange(chunk)) < count
         a_c, b_c = jnp.where(live, a_c, 0.0), jnp.where(live, b_c, 0.0)  # dead panels: zero width
         omega, w15, _ = _panel_nodes(a_c, b_c, scale)
-        g, _ = _responses(sys, prods, omega, cfg.select)
+        g, _ = _responses(sys, prods, omega, cfg.select, scale)
         if cfg.diagonal:
             gram = jnp.einsum("kn,knp->p", w15, _real_outer(g, True))
         else:

@@ -252,7 +252,12 @@ def delay_covariance(A0, A1, B, C, tau, *, method: str = "quadrature", tol=1e-10
         :math:`\Sigma_z`, symmetric positive semi-definite; every entry
         ``+inf`` if the system is not exponentially stable, ``NaN`` if the
         quadrature did not converge (with a ``RuntimeWarning`` when called
-        eagerly).
+        eagerly).  With ``method="lyapunov"`` also ``NaN`` for a stable
+        system within ~1e-4 (relative) of the stability boundary whose
+        rightmost root is defective (predecessor following with equal gains):
+        its boundary-value problem is singular to rounding there; the
+        default quadrature returns the finite value (measured for ``pf(3)``
+        at 1e-4 and 1e-6 below the boundary; at 1e-3 the two agree to 5e-11).
 
     Raises
     ------
@@ -458,6 +463,8 @@ def _refine(a0, a1, z0):
     with np.errstate(all="ignore"):
         for _ in range(_NEWTON_STEPS):
             delta, slope = _characteristic(a0, a1, z), eye + a1 * np.exp(-z)
+            if not (np.all(np.isfinite(delta)) and np.all(np.isfinite(slope))):
+                return np.nan   # e^{-z} overflowed: a far-left candidate, not a root we can resolve
             mu = scipy.linalg.eigvals(delta, slope)
             mu = mu[np.isfinite(mu)]
             if mu.size == 0:
@@ -467,6 +474,8 @@ def _refine(a0, a1, z0):
             if abs(step) <= 1e-15 * max(1.0, abs(z)):
                 break
         delta = _characteristic(a0, a1, z)
+        if not np.all(np.isfinite(delta)):
+            return np.nan
         size = np.linalg.norm(a0, 2) + np.linalg.norm(a1, 2) * abs(np.exp(-z)) + abs(z)
         residual = np.linalg.svd(delta, compute_uv=False)[-1] / max(size, 1e-300)
     ok = np.isfinite(z) and residual <= _RESIDUAL_TOL and abs(z - z0) <= _NEWTON_TRUST * max(1.0, abs(z0))
@@ -570,11 +579,22 @@ def delay_rightmost_roots(A0, A1, tau, k: int = 6):
     of length m, e.g. predecessor following with equal gains) is resolved
     only to ~(1e-16)^(1/m), as any unstructured eigen-solver; the
     argument-principle test in :func:`delay_covariance` does not have this
-    limitation.
+    limitation.  Without a delayed term (``tau = 0`` or ``A1 = 0``) the roots
+    are the N eigenvalues of :math:`A_0 + A_1` (fewer than k if k > N).
+
+    Known limitation (found by mutation testing, 2026-12-24): for large k
+    the doubling of the collocation stops on the *number* of resolved roots,
+    so the returned set can miss a root between the ones returned (e.g. a
+    block-diagonal system of two scalar equations at ``tau = 1.69`` with
+    ``k = 18``, checked against Lambert W).  The rightmost few roots, which
+    :func:`delay_is_stable` and the covariance's status use, are not
+    affected in the tests.
     """
     a0, a1, tau = _roots_arrays(A0, A1, tau)
     k = check_integer(k, "k", low=1)
-    if tau == 0.0:
+    if tau == 0.0 or not np.any(a1):
+        # no delayed term: det(sI - A0 - A1) has exactly N roots (the collocation found none of them for
+        # |A0 tau| >~ 20, where e^{-z} overflows at the candidates)
         roots = np.linalg.eigvals(a0 + a1)
         return _take(np.asarray(roots, dtype=np.complex128), min(k, roots.size))
     return _scaled_roots(tau * a0, tau * a1, k) / tau
@@ -583,7 +603,7 @@ def delay_rightmost_roots(A0, A1, tau, k: int = 6):
 def _abscissa_host(a0, a1, tau):
     """Largest real part of the characteristic roots (NumPy; used through a callback)."""
     a0, a1, tau = np.asarray(a0), np.asarray(a1), float(tau)
-    if tau == 0.0:
+    if tau == 0.0 or not np.any(a1):
         return np.float64(np.max(np.linalg.eigvals(a0 + a1).real))
     return np.float64(np.max(_scaled_roots(tau * a0, tau * a1, 1).real) / tau)
 
