@@ -33,6 +33,7 @@ import scipy.linalg
 from scipy.stats import norm
 
 import riskdesign as rd
+from directed_reference import with_reference
 from riskdesign.errors import InvalidArgumentError, InvalidGraphError
 from riskdesign.model import directed
 
@@ -195,9 +196,7 @@ def reference_gap_system(weights, beta, g, eta, pin):
     """(A0, A1, B) of the gap system by L_g = D L D^+ (independent of the module under test)."""
     w = np.asarray(directed.as_directed_weights(weights))
     n = w.shape[0]
-    if pin is not None:
-        pins = np.asarray(pin, float) * (np.eye(n)[n - 1] if np.ndim(pin) == 0 else 1)   # a scalar pins the leader
-        w = np.block([[w, pins.reshape(n, 1)], [np.zeros((1, n + 1))]])
+    w = with_reference(w, pin)
     m = w.shape[0]
     lap = np.diag(w.sum(1)) - w
     diff = np.diff(np.eye(m), axis=0)
