@@ -377,14 +377,14 @@ def test_tau_zero_roots_are_eigenvalues():
 
 
 def test_roots_without_delayed_term_are_the_eigenvalues_of_a0():
-    """A1 = 0, tau > 0: only the N eigenvalues of A0 are roots (numpy.linalg.eigvals); k = N is allowed."""
+    """A1 = 0, tau > 0: only the N eigenvalues of A0 are roots (numpy.linalg.eigvals); k > N returns those N."""
     a0 = np.array([[-1.0, 2.0], [0.0, -3.0]])
     got = delay_rightmost_roots(a0, np.zeros((2, 2)), 1.0, k=2)
     assert len(got) == 2 and np.max(np.abs(got - np.array([-1.0, -3.0]))) < 1e-12
     assert delay_is_stable(a0, np.zeros((2, 2)), 1.0) and delay_is_stable(one(-1.0), one(0.0), 1.0)
     assert not delay_is_stable(one(0.5), one(0.0), 2.0)
-    with pytest.raises(rd.InvalidArgumentError, match="at most 2 resolvable roots, got 3"):
-        delay_rightmost_roots(a0, np.zeros((2, 2)), 1.0, k=3)
+    # there are only N roots (as at tau = 0): k = 3 returns the 2 (documented)
+    assert len(delay_rightmost_roots(a0, np.zeros((2, 2)), 1.0, k=3)) == 2
 
 
 def test_roots_double_real_root_is_found_once():
