@@ -196,6 +196,24 @@ def test_companion_form_with_noise_below_the_output_block(f, b):
     assert rel(info.covariance, ref) < 1e-12
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_companion_form_with_delayed_feedback_and_noise_on_every_block(seed):
+    """q = 3 with a delayed term in every block and noise and output on every block, at tau = 0.2: equal to the
+    same system in state-space form (q = 1, the route without the downward recursion) and, at tau = 0, to
+    scipy's Lyapunov solution of A0 + A1."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(seed)
+    f, h = np.array([[-0.5, -2.0, -2.0]]), np.array([[-0.05, -0.1, -0.08]])
+    b, c = rng.normal(size=(3, 2)), rng.normal(size=(2, 3))
+    a0, a1 = companion_to_statespace(f, h)
+    for tau in (0.0, 0.2):
+        got = companion_delay_covariance(f, h, b, c, tau)
+        assert rel(got, rd.delay_covariance(a0, a1, b, c, tau)) < 1e-12
+    ref = c @ scipy.linalg.solve_continuous_lyapunov(np.asarray(a0) + np.asarray(a1), -b @ b.T) @ c.T
+    assert rel(companion_delay_covariance(f, h, b, c, 0.0), ref) < 1e-12
+
+
 @pytest.mark.slow
 def test_companion_form_equals_state_space():
     w = SYMMETRIC_GRAPHS["random"]
