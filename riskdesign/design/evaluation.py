@@ -38,7 +38,7 @@ from ..model.covariance import ZERO_EIGENVALUE_RTOL
 from ..model.graph import unchecked_laplacian
 from .solver import quick_compiled
 
-__all__ = ["laplacian_modes", "mode_variances", "modal_sigmas", "design_sigmas", "velocity_method"]
+__all__ = ["laplacian_modes", "nonzero_modes", "mode_variances", "modal_sigmas", "design_sigmas", "velocity_method"]
 
 
 def velocity_method(method: str) -> str:
@@ -69,7 +69,11 @@ def laplacian_modes(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     >>> lam.round(12).tolist(), u2.sum(axis=1).round(12).tolist()   # K3: λ = 3, 3; each gap's Σ_j u² = 2
     ([3.0, 3.0], [2.0, 2.0])
     """
-    lam, q = np.linalg.eigh(np.asarray(unchecked_laplacian(np.asarray(w, dtype=np.float64))))
+    return nonzero_modes(*np.linalg.eigh(np.asarray(unchecked_laplacian(np.asarray(w, dtype=np.float64)))))
+
+
+def nonzero_modes(lam: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`laplacian_modes` from an ``eigh`` already at hand (ascending eigenvalues, eigenvectors as columns)."""
     return lam[1:], np.diff(q[:, 1:], axis=0) ** 2
 
 

@@ -18,7 +18,8 @@ import numpy as np
 from ..errors import InvalidArgumentError
 from ..kernel.stability import max_stable_s1
 from ..model.graph import unchecked_laplacian
-from .instance import HISTORY_COLUMNS, Instance, Run, modal_values, true_values, xi_of
+from .evaluation import nonzero_modes
+from .instance import HISTORY_COLUMNS, Instance, Run, modal_values, true_values
 
 __all__ = ["best_uniform", "mask_modes", "gaps_tie"]
 
@@ -43,7 +44,8 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
     lam_unit, q_unit = modes if modes is not None else mask_modes(prob)
     lam_max = float(lam_unit[-1])
     degree = unit.sum(axis=1)
-    r_lo = max(xi_of(unit) / c.xi_max if c.xi_max is not None else 0.0, c.k_min)
+    # Ξ of the unit design from the mask's eigenvalues at hand (Ξ = n Σ_j 1/λ_j)
+    r_lo = max(prob.n * float(np.sum(1.0 / lam_unit[1:])) / c.xi_max if c.xi_max is not None else 0.0, c.k_min)
     caps = [c.k_max]
     if c.vehicle_budget is not None:
         caps.append(float(np.min(prob.budget_vector() / degree)))
@@ -72,7 +74,7 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
                                    "or m_min)")
     # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
     # each evaluation is one call of the compiled mode-variance program (design.evaluation)
-    lam_nz, u2 = lam_unit[1:], np.diff(q_unit[:, 1:], axis=0) ** 2
+    lam_nz, u2 = nonzero_modes(lam_unit, q_unit)
     links = float(prob.rows.size)
     link_cost = float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0
 
