@@ -23,8 +23,8 @@ def _weights(x, rows, cols, n):
 
 
 def slsqp_max_sigma(mask, platoon, start_k, beta0, *, fix_beta=False, m_min=1e-3, jac="fd", xi_max=None,
-                    k_max=None, maxiter=1000):
-    """min t  s.t. σ_i(k, β) <= t, margin >= m_min (every mode), [Ξ <= xi_max], 0 <= k [<= k_max].
+                    k_max=None, vehicle_budget=None, maxiter=1000):
+    """min t  s.t. σ_i(k, β) <= t, margin >= m_min (every mode), [Ξ <= xi_max], 0 <= k [<= k_max], [Σ_j k_ij <= K_i].
 
     Returns (max σ, weights, β, scipy result).  Variables are scaled by the start.
     """
@@ -53,6 +53,14 @@ def slsqp_max_sigma(mask, platoon, start_k, beta0, *, fix_beta=False, m_min=1e-3
     if xi_max is not None:
         cons.append({"type": "ineq", "fun": lambda x: 1.0 - float(rd.effective_resistance(
             _weights(unpack(x)[0], rows, cols, n))) / xi_max})
+    if vehicle_budget is not None:
+        incidence = np.zeros((n, m))   # vehicle i's links: Σ_j k_ij = (incidence k)_i
+        incidence[rows, np.arange(m)] = incidence[cols, np.arange(m)] = 1.0
+        budget = np.broadcast_to(np.asarray(vehicle_budget, dtype=float), (n,))
+        extra = 0 if fix_beta else 1
+        cons.append({"type": "ineq", "fun": lambda x: 1.0 - incidence @ (x[:m] * k_scale) / budget,
+                     "jac": lambda x: np.concatenate([-incidence * k_scale / budget[:, None],
+                                                      np.zeros((n, extra + 1))], axis=1)})
     if jac == "jax":
         w_of = lambda x: jnp.zeros((n, n)).at[rows, cols].set(x[:m] * k_scale)   # noqa: E731
         sig_jax = lambda x: rd.sigma(w_of(x) + w_of(x).T, g=g, tau=tau,        # noqa: E731

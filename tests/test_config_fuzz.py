@@ -74,7 +74,7 @@ def broken_configs(draw):
     """(config, whether a numeric field now holds NaN)."""
     config = copy.deepcopy(draw(st.sampled_from(BASES)))
     paths = [p for p, _ in _paths(config)]
-    nan_in_number = False
+    nan_paths = set()   # numeric fields that were given NaN
     for _ in range(draw(st.integers(1, 3))):
         action = draw(st.sampled_from(["junk", "junk", "delete", "unknown"]))
         paths = [p for p, _ in _paths(config)]
@@ -93,7 +93,10 @@ def broken_configs(draw):
         _set(config, path, value)
         if isinstance(value, float) and math.isnan(value) and isinstance(old, (int, float)) \
                 and not isinstance(old, bool):
-            nan_in_number = True
+            nan_paths.add(path)
+    # a NaN written into a number and then deleted by a later action (or overwritten) no longer counts
+    remaining = dict(_paths(config))
+    nan_in_number = any(isinstance(remaining.get(p), float) and math.isnan(remaining[p]) for p in nan_paths)
     return config, nan_in_number
 
 

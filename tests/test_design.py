@@ -386,6 +386,26 @@ def test_gain_budgets_are_respected(base10):
 
 
 @pytest.mark.slow
+def test_uneven_vehicle_budgets_on_all_pairs_converge_to_a_local_optimum():
+    """All pairs, n = 20, budgets 3..12 (a degenerate problem: a valley of nearly flat directions); independent
+    check: SLSQP on the epigraph with JAX gradients, started at the design, cannot lower it by 1e-7.
+
+    Before the inertia correction was scaled by the Hessian's own diagonal (2026-12-24) the solver stalled
+    here for 500 iterations at KKT 9e-6 on a design 5e-4 above this one.
+    """
+    n = 20
+    budget = np.linspace(3.0, 12.0, n)
+    mask = ~np.eye(n, dtype=bool)
+    res = rd.optimize(0.02 * mask, P, beta0=2.0, constraints=rd.DesignConstraints(vehicle_budget=tuple(budget)))
+    assert res.converged and res.kkt_residual <= 1e-8
+    assert np.all(res.weights.sum(axis=1) <= budget * (1 + 1e-8))
+    rows, cols = np.nonzero(np.triu(mask, 1))
+    ref, _, _, sres = slsqp_max_sigma(mask, P, res.weights[rows, cols], res.beta, jac="jax", vehicle_budget=budget)
+    assert sres.success
+    assert res.sigma.max() <= ref * (1 + 1e-7)
+
+
+@pytest.mark.slow
 def test_link_budget_reports_its_gap_to_the_relaxation(base10):
     res = rd.optimize(base10, P, beta0=2.2, constraints=rd.DesignConstraints(max_links=20))
     assert res.n_edges <= 20 and res.converged

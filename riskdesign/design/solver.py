@@ -222,13 +222,22 @@ def _limited_multiply(h: _Limited, x):
     return h.delta * x - w @ jnp.linalg.solve(k, w.T @ x)
 
 
+def _positive_or(value, fallback):
+    """``value`` if it is > 0, else ``fallback`` (itself floored at 1e-300)."""
+    return jnp.where(value > 0, value, jnp.maximum(fallback, 1e-300))
+
+
 def _newton_solve(h, sigma_z, jac, sigma_c, rhs):
     """Solve (B + diag(sigma_z) + J^T diag(sigma_c) J) dz = rhs."""
     if isinstance(h, _Dense):
         mat = h.b + jnp.diag(sigma_z) + (jac.T * sigma_c) @ jac
         # an exact Hessian may be indefinite: add delta I until the Cholesky factor exists
-        # (IPOPT's inertia correction; the BFGS models are positive definite and take delta = 0)
-        scale = jnp.maximum(jnp.max(jnp.abs(jnp.diagonal(mat))), 1e-300)
+        # (IPOPT's inertia correction; the BFGS models are positive definite and take delta = 0).  delta is
+        # relative to the Hessian's own diagonal: the barrier terms grow like 1/mu on active rows and bounds, and
+        # a delta scaled by them (as first written) swamped the Hessian on the other, nearly flat directions --
+        # all pairs, n = 20, vehicle budgets 3..12: 500 iterations stalled at KKT 9e-6 on a design 0.06 % above
+        # the optimum, against convergence (KKT 9e-10) with this scale
+        scale = _positive_or(jnp.max(jnp.abs(jnp.diagonal(h.b))), jnp.max(jnp.abs(jnp.diagonal(mat))))
 
         def factor(delta):
             return jax.scipy.linalg.cho_factor(mat + delta * jnp.eye(mat.shape[0]), lower=True)[0]
@@ -529,8 +538,14 @@ def in_background(function: Callable):
 
 def _signature(tree) -> tuple:
     leaves, treedef = jax.tree_util.tree_flatten(tree)
-    return (treedef, tuple((jnp.shape(x), jnp.result_type(x), getattr(x, "weak_type", isinstance(x, float)))
-                           for x in leaves))
+    return (treedef, tuple(_leaf_signature(x) for x in leaves))
+
+
+def _leaf_signature(x) -> tuple:
+    """(shape, dtype, weak type) of one argument; NumPy's read directly (jnp.result_type costs ~5 µs a leaf)."""
+    if isinstance(x, (np.ndarray, np.generic)):
+        return x.shape, x.dtype, isinstance(x, float)
+    return jnp.shape(x), jnp.result_type(x), getattr(x, "weak_type", isinstance(x, float))
 
 
 #: XLA's backend optimisation level for programs whose run time does not depend on it

@@ -11,15 +11,22 @@ the candidate that the driver certifies before compiling the solver.
 from __future__ import annotations
 
 import math
+import functools
 from typing import Callable
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ..errors import InvalidArgumentError
 from ..kernel.stability import max_stable_s1
 from ..model.graph import unchecked_laplacian
-from .evaluation import nonzero_modes
-from .instance import HISTORY_COLUMNS, Instance, Run, modal_values, true_values
+from ..kernel.core import mode_variance
+from ..kernel.velocity import velocity_mode_variance
+from .evaluation import nonzero_modes, velocity_method
+from .objective import objective_value
+from .solver import quick_compiled
+from .instance import HISTORY_COLUMNS, Instance, Run, true_values
 
 __all__ = ["best_uniform", "mask_modes", "gaps_tie"]
 
@@ -51,48 +58,39 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
         caps.append(float(np.min(prob.budget_vector() / degree)))
     if c.total_budget is not None:
         caps.append(c.total_budget / float(prob.rows.size))
+    cap = min(caps)
     tau = prob.tau
 
-    def r_hi(beta):
-        hi = min(caps)
-        if tau > 0:
-            hi = min(hi, (float(max_stable_s1(beta * tau)) - c.m_min * (1 + 1e-6)) / (lam_max * tau))
-        return hi
-
     def design(x):
+        """(r, β) of the search coordinates x (None for r if no r is feasible at that β): as in ``_uniform_values``."""
         beta = prob.beta0 if not prob.free_beta else float(np.clip(prob.beta0 * math.exp(x[1]), prob.beta_lo,
                                                                     prob.beta_hi))
-        hi = r_hi(beta)
+        hi = cap
+        if tau > 0:
+            hi = min(hi, (float(max_stable_s1(beta * tau)) - c.m_min * (1 + 1e-6)) / (lam_max * tau))
         if not hi > r_lo:
             return None, beta
         return r_lo + (hi - r_lo) / (1.0 + math.exp(-x[0])), beta
 
-    r0, beta0 = design(np.zeros(2))
-    if r0 is None:
+    if design(np.zeros(2))[0] is None:
         raise InvalidArgumentError("constraints: expected constraints that a uniform design on the allowed links "
                                    "can meet with the stability margin, got none (relax xi_max, the budgets, k_max "
                                    "or m_min)")
     # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
-    # each evaluation is one call of the compiled mode-variance program (design.evaluation)
-    lam_nz, u2 = nonzero_modes(lam_unit, q_unit)
-    links = float(prob.rows.size)
-    link_cost = float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0
-
-    def objective(x):
-        r, beta = design(x)
-        if r is None or not r > 0:
-            return math.inf
-        return modal_values(prob, r * lam_nz, u2, beta, total=r * links, link_cost=r * link_cost).value
+    # each evaluation (the design's r and β, its σ and the objective) is one call of one compiled program
+    objective = _uniform_program(prob, *nonzero_modes(lam_unit, q_unit), r_lo, cap)
 
     import scipy.optimize as so
 
     # precise: the design may be certified as the optimum (symmetric masks), whose KKT residual is proportional
-    # to its distance from the uniform optimum; otherwise it is a start and the guard, for which 1e-4 in x is
-    # ~1e-10 in the objective (measured at n = 20, range 1-3: 8e-11..1.4e-9 relative, 2.3-3x fewer evaluations)
-    xatol = 1e-10 if precise else 1e-4
+    # to its distance from the uniform optimum: Nelder–Mead to 1e-5 in x, then Newton (_newton_polish) to ~1e-11
+    # (all pairs n = 6-40: the same σ* to 1e-15 and KKT 1e-12..3e-11 as with Nelder–Mead to 1e-10, 128 instead
+    # of ~200 evaluations); otherwise it is a start and the guard, for which 1e-4 in x is ~1e-10 in the objective
+    # (measured at n = 20, range 1-3: 8e-11..1.4e-9 relative, 2.3-3x fewer evaluations)
+    xatol = 1e-5 if precise else 1e-4
     if prob.free_beta:
         f0 = objective(np.zeros(2))
-        fatol = 1e-14 if precise else 1e-9 * (abs(f0) if math.isfinite(f0) else 1.0)
+        fatol = 1e-11 if precise else 1e-9 * (abs(f0) if math.isfinite(f0) else 1.0)
         res = so.minimize(objective, np.zeros(2), method="Nelder-Mead",
                           options={"xatol": xatol, "fatol": fatol, "maxiter": 2000, "initial_simplex":
                                    np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])})
@@ -112,6 +110,81 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
     value = true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
     return Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
                 evaluations=nfev, history=np.zeros((0, HISTORY_COLUMNS)), multipliers=None)
+
+
+def _uniform_program(prob: Instance, lam_nz: np.ndarray, u2: np.ndarray, r_lo: float, cap: float) -> Callable:
+    """``evaluate(x)``: the objective of the uniform design at the search coordinates x (2,), one program call.
+
+    The constants (modes, bounds, risk constants) are bound here; the
+    program is compiled once per mask size and objective
+    (:func:`riskdesign.design.solver.quick_compiled`) and takes NumPy arrays.
+    """
+    c = prob.constraints
+    links = float(prob.rows.size)
+    scalars = {"beta0": prob.beta0, "beta_lo": prob.beta_lo, "beta_hi": prob.beta_hi, "r_lo": r_lo, "cap": cap,
+               "tau": prob.tau, "m_min": c.m_min, "lam_max": float(lam_nz[-1]), "g": abs(prob.platoon.g),
+               "links": links, "link_cost": float(np.sum(prob.rho_links)) if prob.rho_links is not None else 0.0}
+    par = dict(prob.risk, temperature=prob.objective.temperature, mu=prob.objective.mu, rho=prob.objective.rho)
+    leaves, treedef = jax.tree_util.tree_flatten((lam_nz, u2, scalars, par))
+    leaves = [np.asarray(v, dtype=np.float64) for v in leaves]
+    # one flat vector of constants, moved to the device once: each argument of a call costs ~1 µs to pass, a
+    # NumPy one a copy, and the search makes ~70-200 calls of a program that runs for a few µs
+    flat = jax.device_put(np.concatenate([v.ravel() for v in leaves]))
+    static = {"terms": prob.objective.terms, "pair_index": prob.pair_index, "method": prob.options.method,
+              "velocity": "rate" in prob.objective.quantities, "free_beta": prob.free_beta,
+              "delayed": prob.tau > 0, "packing": (treedef, tuple(v.shape for v in leaves))}
+    # the executable is looked up once: every call has the same shapes (the lookup costs more than the call)
+    program = quick_compiled(_uniform_values, (np.zeros(2), flat), static)
+
+    def evaluate(x: np.ndarray) -> float:
+        return float(program(np.asarray(x, dtype=np.float64), flat))
+
+    return evaluate
+
+
+def _unpack(flat, packing):
+    """The constants packed by :func:`_uniform_program`: ``packing`` = (tree structure, leaf shapes)."""
+    treedef, shapes = packing
+    sizes = [math.prod(shape) for shape in shapes]
+    offsets = np.cumsum([0, *sizes])
+    return jax.tree_util.tree_unflatten(treedef, [flat[a:b].reshape(shape) for a, b, shape in
+                                                  zip(offsets[:-1], offsets[1:], shapes)])
+
+
+@functools.partial(jax.jit, static_argnames=("terms", "pair_index", "method", "velocity", "free_beta", "delayed",
+                                             "packing"))
+def _uniform_values(x, flat, *, terms, pair_index, method, velocity, free_beta, delayed, packing):
+    r"""The true objective (:func:`~riskdesign.design.instance.modal_values`) of the uniform design at x (2,).
+
+    x = (u, v): β = clip(β0 e^v, β_lo, β_hi) (β0 with β fixed) and
+    r = r_lo + (r_hi(β) − r_lo)/(1 + e^{−u}), where r_hi(β) = min(caps,
+    (max_stable_s1(βτ) − m_min)/(λ_max τ)) keeps the design inside S with the
+    margin; ``+inf`` where no r is feasible at that β, where a mode is
+    outside S or σ is not finite, and beyond the rate problem's cap.
+    """
+    lam, u2, s, par = _unpack(flat, packing)
+    beta = jnp.clip(s["beta0"] * jnp.exp(x[1]), s["beta_lo"], s["beta_hi"]) if free_beta else s["beta0"]
+    hi = s["cap"]
+    if delayed:
+        hi = jnp.minimum(hi, (max_stable_s1(beta * s["tau"]) - s["m_min"] * (1 + 1e-6)) / (s["lam_max"] * s["tau"]))
+    r = s["r_lo"] + (hi - s["r_lo"]) / (1.0 + jnp.exp(-x[0]))
+    usable = (hi > s["r_lo"]) & (r > 0)
+    # outside the usable range the design is evaluated at a stand-in r, then discarded (no inf/NaN in the maths)
+    r = jnp.where(usable, r, jnp.maximum(s["r_lo"], 1.0))
+    lam_r = r * lam
+    phi = mode_variance(lam_r, beta, s["tau"], method=method)
+    sig = s["g"] * jnp.sqrt(jnp.maximum(u2 @ phi, 1e-300))
+    ok = usable & jnp.all(jnp.isfinite(phi)) & jnp.all(jnp.isfinite(sig))
+    sig_v = None
+    if velocity:
+        phi_v = velocity_mode_variance(lam_r, beta, s["tau"], method=velocity_method(method))
+        sig_v = jnp.where(ok, s["g"] * jnp.sqrt(jnp.maximum(u2 @ phi_v, 1e-300)), 1.0)
+        # the rate problem's σ_i <= Δ (modal_values)
+        ok = ok & jnp.all(jnp.isfinite(phi_v)) & jnp.all(sig <= par["rate_cap"])
+    xi = (lam.shape[0] + 1) * jnp.sum(1.0 / lam_r)   # Ξ = n Σ_j 1/λ_j over the n − 1 non-zero modes
+    value = objective_value(jnp.where(ok, sig, 1.0), xi, r * s["links"], terms, par, pair_index, xp=jnp,
+                            sigma_v=sig_v)
+    return jnp.where(ok, value + r * s["link_cost"], jnp.inf)
 
 
 def mask_modes(prob: Instance) -> tuple:
