@@ -233,11 +233,12 @@ def _newton_solve(h, sigma_z, jac, sigma_c, rhs):
         mat = h.b + jnp.diag(sigma_z) + (jac.T * sigma_c) @ jac
         # an exact Hessian may be indefinite: add delta I until the Cholesky factor exists
         # (IPOPT's inertia correction; the BFGS models are positive definite and take delta = 0).  delta is
-        # relative to the Hessian's own diagonal: the barrier terms grow like 1/mu on active rows and bounds, and
+        # relative to the Hessian's own entries: the barrier terms grow like 1/mu on active rows and bounds, and
         # a delta scaled by them (as first written) swamped the Hessian on the other, nearly flat directions --
-        # all pairs, n = 20, vehicle budgets 3..12: 500 iterations stalled at KKT 9e-6 on a design 0.06 % above
-        # the optimum, against convergence (KKT 9e-10) with this scale
-        scale = _positive_or(jnp.max(jnp.abs(jnp.diagonal(h.b))), jnp.max(jnp.abs(jnp.diagonal(mat))))
+        # all pairs, n = 20, vehicle budgets 3..12: 500 iterations stalled at KKT 9e-6 on a design 0.05 % above
+        # the optimum, against convergence (KKT 9e-10) with this scale.  The largest entry, not the largest
+        # diagonal one, bounds the most negative eigenvalue (|λ_min| <= N max|B_ij|), so the 20 tries reach it
+        scale = _positive_or(jnp.max(jnp.abs(h.b)), jnp.max(jnp.abs(jnp.diagonal(mat))))
 
         def factor(delta):
             return jax.scipy.linalg.cho_factor(mat + delta * jnp.eye(mat.shape[0]), lower=True)[0]
