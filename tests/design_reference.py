@@ -23,8 +23,8 @@ def _weights(x, rows, cols, n):
 
 
 def slsqp_max_sigma(mask, platoon, start_k, beta0, *, fix_beta=False, m_min=1e-3, jac="fd", xi_max=None,
-                    k_max=None, vehicle_budget=None, maxiter=1000):
-    """min t  s.t. σ_i(k, β) <= t, margin >= m_min (every mode), [Ξ <= xi_max], 0 <= k [<= k_max], [Σ_j k_ij <= K_i].
+                    k_max=None, k_min=0.0, vehicle_budget=None, maxiter=1000):
+    """min t  s.t. σ_i(k, β) <= t, margin >= m_min (every mode), [Ξ <= xi_max], k_min <= k [<= k_max], [Σ_j k_ij <= K_i].
 
     Returns (max σ, weights, β, scipy result).  Variables are scaled by the start.
     """
@@ -72,7 +72,7 @@ def slsqp_max_sigma(mask, platoon, start_k, beta0, *, fix_beta=False, m_min=1e-3
     s0 = float(np.max(sig(x0)))
     x0[-1] = 1.001
     upper = None if k_max is None else k_max / k_scale
-    bounds = [(0.0, upper)] * m + ([] if fix_beta else [(1e-6, None)]) + [(None, None)]
+    bounds = [(k_min / k_scale, upper)] * m + ([] if fix_beta else [(1e-6, None)]) + [(None, None)]
     res = so.minimize(lambda x: x[-1], x0, jac=lambda x: np.eye(1, x.size, x.size - 1)[0], method="SLSQP",
                       constraints=cons, bounds=bounds, options={"ftol": 1e-14, "maxiter": maxiter})
     k, beta = unpack(res.x)

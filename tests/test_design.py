@@ -375,6 +375,62 @@ def test_xi_max_is_a_hard_constraint(base10):
     assert tight.sigma.max() > free.sigma.max()
 
 
+def test_a_start_outside_the_link_bounds_is_clipped_into_them():
+    """Path n = 12, k_min = 1, start weights spread over [0.2, 2]; independent: SLSQP on the epigraph (JAX gradients).
+
+    Scaling alone cannot bring this start into [k_min, ∞) inside S, and phase one used to end above feasibility,
+    so the (feasible) problem was refused (independent review, 2026-12-24: path n = 20).
+    """
+    n = 12
+    path = np.asarray(rd.topologies.communication_range(n, 1))
+    rng = np.random.default_rng(105)
+    w = np.triu(np.where(path, rng.uniform(0.2, 2.0, (n, n)), 0.0), 1)
+    res = rd.optimize(w + w.T, P, beta0=2.0, allowed=path, constraints=rd.DesignConstraints(k_min=1.0))
+    assert res.converged and res.weights[path].min() >= 1.0 * (1 - 1e-9)
+    rows, cols = np.nonzero(np.triu(path, 1))
+    ref = slsqp_max_sigma(path, P, np.full(rows.size, 1.5), 2.5, jac="jax", k_min=1.0)[0]
+    assert res.sigma.max() == pytest.approx(ref, rel=1e-6)
+
+
+def test_no_uniform_design_at_beta0_is_not_an_error():
+    """Range 2, n = 10, Ξ <= 18 at β0 = 2: no uniform design is stable there, lower β is; independent: SLSQP.
+
+    The guard raised 'expected constraints that a uniform design ... can meet' (review 2026-12-24); it now looks
+    for a lower β and, where no uniform design is feasible at all, the solver runs without the guard.
+    """
+    mask = np.asarray(rd.topologies.communication_range(10, 2))
+    res = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(xi_max=18.0))
+    assert res.converged and res.xi <= 18.0 * (1 + 1e-8)
+    assert res.uniform_objective is not None and res.sigma.max() <= res.uniform_objective
+    rows, cols = np.nonzero(np.triu(mask, 1))
+    ref = slsqp_max_sigma(mask, P, 0.5 * np.ones(rows.size), 1.0, jac="jax", xi_max=18.0)[0]
+    assert res.sigma.max() == pytest.approx(ref, rel=1e-6)
+
+
+def test_where_no_uniform_design_is_feasible_the_solver_runs_without_the_guard():
+    """A star with two extra links, β fixed, Ξ_max between what uniform and non-uniform stable designs reach.
+
+    Independent: min over uniform designs of Ξ is Ξ(A) λ_max(A) τ / (max_stable_s1(βτ) − m_min) (Ξ(rA) = Ξ(A)/r,
+    r capped by the margin), from NumPy's eigenvalues, above Ξ_max; the design against SLSQP on the epigraph.
+    """
+    n = 7
+    a = np.zeros((n, n))
+    a[0, 1:] = 1.0
+    a[1, 2] = a[3, 4] = 1.0
+    a = a + a.T
+    lam = np.linalg.eigvalsh(np.diag(a.sum(1)) - a)
+    s1 = float(rd.max_stable_s1(2.0 * P.tau))
+    m_min = rd.DesignConstraints().m_min
+    uniform_xi_min = n * np.sum(1.0 / lam[1:]) * lam[-1] * P.tau / (s1 - m_min)
+    xi_max = 0.93 * uniform_xi_min    # the non-uniform stable designs reach 0.87 of it (162.0 against 186.7)
+    res = rd.optimize(0.5 * a, P, beta0=2.0, allowed=a, constraints=rd.DesignConstraints(xi_max=xi_max, fix_beta=True))
+    assert res.uniform_objective is None and res.converged
+    assert float(rd.effective_resistance(res.weights)) <= xi_max * (1 + 1e-8) and res.min_margin >= m_min
+    rows, cols = np.nonzero(np.triu(a, 1))
+    ref = slsqp_max_sigma(a, P, res.weights[rows, cols], 2.0, fix_beta=True, jac="jax", xi_max=xi_max)[0]
+    assert res.sigma.max() <= ref * (1 + 1e-6)
+
+
 @pytest.mark.slow
 def test_gain_budgets_are_respected(base10):
     per_vehicle = rd.optimize(base10, P, beta0=2.2, constraints=rd.DesignConstraints(vehicle_budget=5.0))

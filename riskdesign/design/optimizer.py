@@ -277,6 +277,13 @@ def _feasible(prob: Instance, w: np.ndarray, beta: float, *, scale: bool):
     for a feasible point of the same problem.
     """
     c = prob.constraints
+    if c.k_min > 0 or math.isfinite(c.k_max):
+        # the link bounds first, link by link: scaling alone cannot bring a start whose weights spread over
+        # more than k_max / k_min into them (a path with k_min = 1 and weights in [0.2, 2] went to phase one,
+        # which ended 1e-4 above feasibility, and the problem was refused although k = 1 is feasible)
+        links = np.zeros_like(w)
+        links[prob.rows, prob.cols] = np.clip(w[prob.rows, prob.cols], c.k_min, c.k_max)
+        w = links + links.T
     w, beta, _ = feasibility.restore_into_s(w, beta, prob.tau, c.m_min, free_beta=prob.free_beta,
                                             beta_max=prob.beta_hi)
     k = w[prob.rows, prob.cols]
@@ -620,8 +627,9 @@ def _best_run(prob: Instance, w0: np.ndarray, map_starts: Callable | None = None
     if symmetric:
         # compile the certificate's program while Nelder–Mead runs
         in_background(lambda: point_program(nlp)(z0, p))
+    # None also where no uniform design meets the constraints (then there is no guard: a non-uniform one may)
     uniform = best_uniform(prob, modes, precise=symmetric) if opts.uniform_guard else None
-    if symmetric:
+    if symmetric and uniform is not None:
         uniform = _certified(prob, uniform)
         if uniform.status == "converged":
             return (uniform, "uniform"), [uniform], uniform

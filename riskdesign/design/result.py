@@ -109,7 +109,9 @@ class DesignResult:
     start_objectives : ndarray (n_starts,)
         Objective reached from each start.
     uniform_objective : float or None
-        Objective of the best uniform-gain design on the allowed links (the guard).
+        Objective of the best uniform-gain design on the allowed links (the
+        guard); None with ``uniform_guard=False`` or where no uniform design
+        meets the constraints.
     multipliers : ndarray or None
         Multipliers of the epigraph rows (pair i is active where it is > 0).
     history : ndarray (iterations + 1, 4)

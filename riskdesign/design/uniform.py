@@ -18,7 +18,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..errors import InvalidArgumentError
 from ..kernel.stability import max_stable_s1
 from ..model.graph import unchecked_laplacian
 from ..kernel.core import mode_variance
@@ -31,7 +30,7 @@ from .instance import HISTORY_COLUMNS, Instance, Run, true_values
 __all__ = ["best_uniform", "mask_modes", "gaps_tie"]
 
 
-def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = True) -> Run:
+def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = True) -> Run | None:
     r"""The best design with one common weight r on every allowed link (and β): the guard and a start.
 
     A two-variable problem (one with β fixed) solved on the host: for each β
@@ -44,7 +43,10 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
     the whole search and each evaluation is one call of the compiled mode
     variances (:func:`riskdesign.design.evaluation.modal_sigmas`, the same
     program as every other evaluation of a design); the value returned is
-    re-evaluated like the solver's designs (:func:`true_values`).
+    re-evaluated like the solver's designs (:func:`true_values`).  None if
+    no uniform design meets the constraints (a β below β0 is searched for
+    first, :func:`_feasible_start`): a non-uniform design still may, and the
+    driver goes on without the guard.
     """
     unit = prob.mask.astype(np.float64)
     c = prob.constraints
@@ -72,10 +74,9 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
             return None, beta
         return r_lo + (hi - r_lo) / (1.0 + math.exp(-x[0])), beta
 
-    if design(np.zeros(2))[0] is None:
-        raise InvalidArgumentError("constraints: expected constraints that a uniform design on the allowed links "
-                                   "can meet with the stability margin, got none (relax xi_max, the budgets, k_max "
-                                   "or m_min)")
+    x_start = _feasible_start(design, prob)
+    if x_start is None:
+        return None
     # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
     # each evaluation (the design's r and β, its σ and the objective) is one call of one compiled program
     objective = _uniform_program(prob, *nonzero_modes(lam_unit, q_unit), r_lo, cap)
@@ -89,11 +90,11 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
     # (measured at n = 20, range 1-3: 8e-11..1.4e-9 relative, 2.3-3x fewer evaluations)
     xatol = 1e-5 if precise else 1e-4
     if prob.free_beta:
-        f0 = objective(np.zeros(2))
+        f0 = objective(x_start)
         fatol = 1e-11 if precise else 1e-9 * (abs(f0) if math.isfinite(f0) else 1.0)
-        res = so.minimize(objective, np.zeros(2), method="Nelder-Mead",
+        res = so.minimize(objective, x_start, method="Nelder-Mead",
                           options={"xatol": xatol, "fatol": fatol, "maxiter": 2000, "initial_simplex":
-                                   np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])})
+                                   x_start + np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])})
         x = res.x
     else:
         res = so.minimize_scalar(lambda u: objective(np.array([u, 0.0])), bounds=(-30.0, 30.0), method="bounded",
@@ -110,6 +111,31 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
     value = true_values(prob, r * unit, beta)[2] if r is not None and r > 0 else math.inf
     return Run(w=r * unit, beta=beta, value=value, kkt=math.nan, status="uniform", iterations=nit,
                 evaluations=nfev, history=np.zeros((0, HISTORY_COLUMNS)), multipliers=None)
+
+
+def _feasible_start(design: Callable, prob: Instance) -> np.ndarray | None:
+    """Search coordinates x = (0, v) of a β at which some uniform design is feasible, or None if there is none.
+
+    x = 0 (β0) if it is feasible.  Otherwise only a lower β can help: the
+    stable range of r, max_stable_s1(βτ)/(λ_max τ), grows as β falls
+    (max_stable_s1 decreases on 0 < s2 < 1) and nothing else depends on β.
+    So there is a feasible uniform design iff there is one at β_min; the
+    start is then 0.5 below (in log β) the largest infeasible β found by
+    bisection, or β_min if that is nearer.  With β fixed, None.
+    """
+    if design(np.zeros(2))[0] is not None:
+        return np.zeros(2)
+    v_lo = math.log(prob.beta_lo / prob.beta0)
+    if not prob.free_beta or design(np.array([0.0, v_lo]))[0] is None:
+        return None
+    feasible, infeasible = v_lo, 0.0
+    for _ in range(40):   # the boundary to ~1e-12 in log β
+        middle = 0.5 * (feasible + infeasible)
+        if design(np.array([0.0, middle]))[0] is None:
+            infeasible = middle
+        else:
+            feasible = middle
+    return np.array([0.0, max(v_lo, feasible - 0.5)])
 
 
 def _uniform_program(prob: Instance, lam_nz: np.ndarray, u2: np.ndarray, r_lo: float, cap: float) -> Callable:
