@@ -15,6 +15,8 @@ tests (~30 s on the shared machine); other objectives/structures are slow.
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -173,6 +175,23 @@ def test_optimize_dispatch_equals_scipy_and_is_certified(pf_sum_var):
     graph = res.to_networkx()
     assert graph.is_directed() and sorted(graph.edges) == [(1, 2), (2, 3), (3, 4)]
     assert res.summary()["stable"] is True
+
+
+def test_unequal_weights_on_two_way_links_warn_that_the_design_is_directed():
+    """A path start whose two directions have different weights (not symmetrised) is a directed request: warned.
+
+    Predecessor following (one-way links) and a DiGraph ask for it explicitly and do not warn.
+    """
+    w = rd.topologies.path(3, 1.0) * np.array([[0.0, 1.0, 0.0], [2.0, 0.0, 1.0], [0.0, 1.5, 0.0]])
+    with pytest.warns(RiskDesignWarning, match=r"weights0 is not symmetric .* differ by up to 1\b.* "
+                                               r"\(weights0 \+ weights0.T\) / 2"):
+        res = rd.optimize(w, g=G, tau=TAU, beta0=0.5, objective="sum_var", options=rd.DesignOptions(max_iter=2))
+    assert isinstance(res, DirectedDesign)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*not symmetric.*")
+        warnings.filterwarnings("ignore", message="(?!.*not symmetric).*")
+        rd.optimize(rd.topologies.pf(3, 1.0), g=G, tau=TAU, beta0=0.5, objective="sum_var",
+                    options=rd.DesignOptions(max_iter=2))
 
 
 @pytest.mark.slow  # > 30 s (compiles per structure); CI job 4 runs it

@@ -522,6 +522,32 @@ def _non_symmetric_matrix(x) -> bool:
     return a.ndim == 2 and a.shape[0] == a.shape[1] and not np.all(np.isclose(a, a.T, rtol=1e-12, atol=0.0))
 
 
+def implicit_direction(weights0, allowed=None, beta0=None) -> float | None:
+    """max |w − wᵀ| where only unequal weights on symmetric links make the request directed, else None.
+
+    A DiGraph, a non-symmetric ``allowed``, per-vehicle gains or a one-way
+    link (an asymmetric pattern, e.g. predecessor following) ask for a
+    directed platoon explicitly; a matrix whose links all go both ways with
+    different weights usually means a start that was not symmetrised.
+
+    Examples
+    --------
+    >>> import numpy as np, riskdesign as rd
+    >>> from riskdesign.design.directed import implicit_direction
+    >>> w = np.array([[0.0, 1.0], [2.0, 0.0]])
+    >>> implicit_direction(w), implicit_direction(rd.topologies.pf(3, 1.0))
+    (1.0, None)
+    """
+    explicit = (_is_directed_graph(weights0) or _is_directed_graph(allowed) or _non_symmetric_matrix(allowed)
+                or (beta0 is not None and np.ndim(beta0) >= 1))
+    if explicit or not _non_symmetric_matrix(weights0):
+        return None
+    a = np.asarray(weights0, dtype=float)
+    if not np.array_equal(a != 0, (a != 0).T):
+        return None
+    return float(np.max(np.abs(a - a.T)))
+
+
 def is_directed_request(weights0, allowed=None, beta0=None) -> bool:
     """Whether :func:`riskdesign.optimize` should use the directed (delay-engine) design.
 

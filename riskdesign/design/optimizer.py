@@ -511,7 +511,10 @@ def optimize(weights0, platoon: Platoon | None = None, *, beta0, objective="max_
     :func:`riskdesign.design.directed.optimize_directed_request` (objectives
     ``max_sigma``, ``max_collision``, ``max_detachment``, ``sum_var``; default
     ``allowed`` the start's links; stability certified by the full-system
-    rightmost roots; ``docs/directed.md``).  Symmetric input is unaffected.
+    rightmost roots; ``docs/directed.md``).  Symmetric input is unaffected.  A
+    matrix whose links all go both ways but with unequal weights (a start that
+    was not symmetrised) is such a request too, and warns
+    (``RiskDesignWarning``).
 
     Lemma 2 (``prop: limit``): :math:`\sigma_i \ge \sigma^* = \sqrt{f_{min}/\pi}\,|g|\tau^{3/2}`
     with equality for all i iff every :math:`\lambda_j\tau = s_1^*` and
@@ -520,9 +523,15 @@ def optimize(weights0, platoon: Platoon | None = None, *, beta0, objective="max_
     for the formulation and :mod:`riskdesign.design.solver` for the method.
     """
     ensure_float64()
-    from .directed import is_directed_request, optimize_directed_request
+    from .directed import implicit_direction, is_directed_request, optimize_directed_request
 
     if is_directed_request(weights0, allowed, beta0):   # directed links or per-vehicle gains: the delay engine
+        asymmetry = implicit_direction(weights0, allowed, beta0)
+        if asymmetry is not None:
+            warnings.warn(f"optimize: weights0 is not symmetric (every link goes both ways, with weights that differ "
+                          f"by up to {asymmetry:.3g}), so this designs a directed platoon with per-direction gains "
+                          "(the delay engine); for the undirected problem pass (weights0 + weights0.T) / 2",
+                          RiskDesignWarning, stacklevel=2)
         return optimize_directed_request(weights0, platoon, beta0=beta0, objective=objective, allowed=allowed,
                                          collision=collision, detachment=detachment, constraints=constraints,
                                          options=options, g=g, tau=tau, d=d)
