@@ -41,7 +41,10 @@ def slsqp_max_sigma(mask, platoon, start_k, beta0, *, fix_beta=False, m_min=1e-3
 
     def sig(x):
         k, beta = unpack(x)
-        return np.asarray(rd.sigma(_weights(k, rows, cols, n), g=g, tau=tau, beta=beta))
+        try:
+            return np.asarray(rd.sigma(_weights(k, rows, cols, n), g=g, tau=tau, beta=beta))
+        except rd.InvalidGraphError:   # a trial point of SLSQP's line search with every link at 0: rejected
+            return np.full(n - 1, 1e6)
 
     def margin(x):
         k, beta = unpack(x)

@@ -278,17 +278,19 @@ def test_delay_interval_design_is_stable_on_the_interval_and_beats_the_nominal_d
 
 
 def test_delay_interval_design_beats_a_nominal_design_that_stays_stable():
-    """The nominal τ = 0.1 design with margin m_min = 0.5 is stable on all of [0.05, 0.15] (checked on a grid by
-    rd.sigma, finite) and feasible for the robust problem: the robust optimum's worst case must be lower."""
+    """The nominal τ = 0.1 design with margin m_min = 0.6 is stable on all of [0.05, 0.15] (checked on a grid by
+    rd.sigma, finite) and feasible for the robust problem: the robust optimum's worst case must be lower.
+
+    (m_min was 0.5 while the solver's margin was loose: that design had a margin of ~0.75 at τ = 0.1.)"""
     n = 10
     mask = rd.topologies.communication_range(n, 2)
     robust = rd.optimize(0.5 * mask, rd.Platoon(g=1.5, tau=(0.05, 0.15), d=0.5), beta0=2.0, allowed=mask)
-    nominal = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(m_min=0.5))
+    nominal = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(m_min=0.6))
     grid = np.linspace(0.05, 0.15, 101)
     worst_nominal = max(float(np.max(rd.sigma(nominal.weights, g=1.5, tau=t, beta=nominal.beta))) for t in grid)
     assert robust.converged and nominal.converged and np.isfinite(worst_nominal)
     assert min(np.min(_margins(nominal.weights, nominal.beta, t)) for t in grid) > 1e-3
-    assert robust.worst_objective < worst_nominal * (1 - 1e-3)   # 0.3284 against 0.3576
+    assert robust.worst_objective < worst_nominal * (1 - 1e-3)   # 0.3284 against 0.3778
 
 
 def test_the_compiled_solver_is_reused_across_starts_platoons_and_frontier_points():
@@ -373,6 +375,39 @@ def test_xi_max_is_a_hard_constraint(base10):
     tight = rd.optimize(base10, P, beta0=2.2, constraints=rd.DesignConstraints(xi_max=0.9 * free.xi))
     assert tight.converged and tight.xi == pytest.approx(0.9 * free.xi, rel=1e-6)
     assert tight.sigma.max() > free.sigma.max()
+
+
+@pytest.mark.parametrize("n, r, m_min, rel", [(8, 2, 0.2, 1e-6), pytest.param(12, 3, 0.3, 1e-5, marks=pytest.mark.slow)])
+def test_a_large_margin_binds_exactly(n, r, m_min, rel):
+    """m_min = 0.2-0.3 on range masks: the exact margin of the design is m_min; independent: SLSQP on the epigraph
+    with the exact margin max_stable_s1(βτ) − λ_max τ (NumPy eigenvalues) and JAX gradients, from the same start.
+
+    The solver's row bounds a smooth over-estimate of λ_max whose slack grew with m_min: the designs had margins
+    0.235 and 0.376 and max σ 1.0 % and 4.3 % above the optimum (independent review, 2026-12-24).
+    """
+    mask = np.asarray(rd.topologies.communication_range(n, r))
+    res = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(m_min=m_min))
+    assert res.converged and m_min <= res.min_margin <= m_min * (1 + 1e-5)
+    rows, cols = np.nonzero(np.triu(mask, 1))
+    ref = slsqp_max_sigma(mask, P, np.full(rows.size, 0.5), 2.0, jac="jax", m_min=m_min)[0]
+    assert res.sigma.max() <= ref * (1 + rel)
+
+
+def test_margins_above_a_quarter_reset_beta_downwards():
+    """m_min = 0.55 from β0 = 2 (τ = 0.1): max_stable_s1(0.2) = 1.418 <= 4 m_min.  Independent: the exact margin
+    from NumPy's eigenvalues, and SLSQP on the epigraph with that margin.  The start's reset used to raise βτ to 0.5
+    (max_stable_s1 = 1.071 < 2 m_min): no weights were stable and NumPy's eigh failed on NaN weights."""
+    mask = np.asarray(rd.topologies.communication_range(8, 2))
+    res = rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(m_min=0.55))
+    lam_max = np.linalg.eigvalsh(np.diag(res.weights.sum(1)) - res.weights)[-1]
+    margin = float(rd.max_stable_s1(res.beta * P.tau)) - lam_max * P.tau
+    assert res.converged and 0.55 <= margin <= 0.55 * (1 + 1e-5)
+    rows, cols = np.nonzero(np.triu(mask, 1))
+    ref = slsqp_max_sigma(mask, P, np.full(rows.size, 0.5), 1.0, jac="jax", m_min=0.55)[0]
+    # 5.7e-6 above: the row bounds a smooth Λ_T, whose gradient is not λ_max's where the top modes are close
+    assert res.sigma.max() <= ref * (1 + 1e-5)
+    with pytest.raises(InvalidArgumentError, match=r"constraints.m_min: expected a value < pi/4 = 0.785398 .*got 0.8"):
+        rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(m_min=0.8))
 
 
 def test_a_start_outside_the_link_bounds_is_clipped_into_them():

@@ -21,9 +21,11 @@ in :func:`riskdesign.optimize`:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from ..errors import InvalidGraphError, InvalidTypeError, UnstableError
+from ..errors import InvalidArgumentError, InvalidGraphError, InvalidTypeError, UnstableError
 from ..kernel.stability import max_stable_s1
 from ..model.graph import unchecked_laplacian
 
@@ -88,17 +90,24 @@ def exact_margin(w: np.ndarray, beta: float, tau: float) -> float:
 def restore_into_s(w, beta: float, tau: float, m_min: float, *, free_beta: bool, beta_max: float):
     r"""Scale a start into S with margin ≥ 2·m_min for every mode; returns (w, beta, restored).
 
-    With β free and :math:`\beta\tau` too large for any stable mode, β is first
-    reset to :math:`\min(0.5/\tau, \beta_{max})`.
+    With β free and :math:`\max\_stable\_s_1(\beta\tau) \le 4 m_{min}`, β is
+    first reset to :math:`\min(s/\tau, \beta_{max})` with s = 0.5, or the
+    lower βτ that leaves room for the margin (``_room_for``) where m_min > 0.27.
 
     Raises
     ------
     UnstableError
         With β fixed and :math:`\max\_stable\_s_1(\beta\tau) \le 4 m_{min}`.
+    InvalidArgumentError
+        If :math:`m_{min} \ge \pi/4` (τ > 0).
     """
     restored = False
     if tau == 0.0:
         return w, beta, restored
+    if not m_min < math.pi / 4:
+        raise InvalidArgumentError(f"constraints.m_min: expected a value < pi/4 = {math.pi / 4:.6g} (a start is "
+                                   "scaled to the margin 2*m_min, and no design has a margin of pi/2 or more), "
+                                   f"got {m_min!r}")
     bound = float(max_stable_s1(beta * tau))
     if bound <= 4 * m_min:
         if not free_beta:
@@ -106,13 +115,33 @@ def restore_into_s(w, beta: float, tau: float, m_min: float, *, free_beta: bool,
                 f"beta0: expected beta0*tau < 1 with max_stable_s1(beta0*tau) > 4*m_min so that the start can be "
                 f"restored into S by scaling the weights, got beta0*tau = {beta * tau:.6g}; "
                 "set constraints=DesignConstraints(fix_beta=False) or a smaller beta0")
-        beta, restored = min(0.5 / tau, beta_max), True
+        beta, restored = min(_room_for(m_min) / tau, beta_max), True
         bound = float(max_stable_s1(beta * tau))
     lam_max = float(np.linalg.eigvalsh(unchecked_laplacian(w))[-1])
     target = bound - max(2 * m_min, 0.1 * bound)
     if lam_max * tau > bound - 2 * m_min:
         w, restored = w * (target / (lam_max * tau)), True
     return w, beta, restored
+
+
+def _room_for(m_min: float) -> float:
+    """βτ of a start reset for the margin m_min: 0.5, or lower where max_stable_s1(0.5) <= 4 m_min.
+
+    max_stable_s1 falls from π/2 (βτ → 0) to 0 (βτ = 1), so the stable range
+    needs a lower βτ for a larger margin: the one with max_stable_s1 = 4 m_min
+    (or halfway between 2 m_min and π/2 where 4 m_min is out of reach), by
+    bisection.  Until 2026-12-24 the reset was always βτ = 0.5, which with
+    m_min > 0.27 *raised* βτ from a stable β0 into a range where no weights
+    were stable (m_min = 0.55 ended in NumPy's ``LinAlgError``).
+    """
+    if float(max_stable_s1(0.5)) > 4 * m_min:
+        return 0.5
+    need = 4 * m_min if 4 * m_min < 0.95 * math.pi / 2 else 0.5 * (math.pi / 2 + 2 * m_min)
+    lo, hi = 0.0, 0.5   # max_stable_s1(lo) = π/2 > need >= max_stable_s1(hi)
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(max_stable_s1(mid)) > need else (lo, mid)
+    return lo
 
 
 def random_start(mask: np.ndarray, mean: float, rng: np.random.Generator) -> np.ndarray:

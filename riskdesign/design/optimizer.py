@@ -145,6 +145,10 @@ def _pair_index(objective: Objective, n: int) -> int:
     return lo - 1
 
 
+#: the largest over-estimate 2 T log(n - 1) τ of λ_max τ by the solver's smooth bound Λ_T (the default m_min)
+_LSE_SLACK = 1e-3
+
+
 def _beta_bounds(constraints: DesignConstraints, beta0: float):
     lo = constraints.beta_min if constraints.beta_min is not None else 1e-9 * beta0
     hi = constraints.beta_max if constraints.beta_max is not None else math.inf
@@ -165,8 +169,10 @@ def _params(prob: Instance, k_start: np.ndarray, beta: float, lay: Layout, k_sca
              xi_max=prob.constraints.xi_max or 1.0, budget=jnp.asarray(prob.budget_vector()),
              total_budget=prob.constraints.total_budget or 1.0, m_min=m_min,
              m_min_ip=m_min * (1 + 1e-6) + 1e-7,
-             # Λ_T over-estimates λ_max by at most T log(n-1): keep that below m_min/2 (in units of λτ)
-             lse_temperature=(m_min / (2.0 * tau * math.log(max(n - 1, 2)))) if tau > 0 else 1.0,
+             # Λ_T over-estimates λ_max by at most T log(n-1): keep that below m_min/2 and below _LSE_SLACK/2 (in
+             # units of λτ).  Tied to m_min alone, a large margin made a loose bound: m_min = 0.3 (n = 12, range 3)
+             # gave margin 0.376 and max σ 4.3 % above the optimum with margin 0.3 (independent review)
+             lse_temperature=(min(m_min, _LSE_SLACK) / (2.0 * tau * math.log(max(n - 1, 2)))) if tau > 0 else 1.0,
              f_scale=1.0, load_scale=jnp.ones(len(lay.max_terms)), load_shift=jnp.zeros(len(lay.max_terms)),
              rho_links=jnp.asarray(prob.rho_links if prob.rho_links is not None else np.zeros(prob.rows.size)))
     return p
@@ -244,6 +250,8 @@ def _solve_from(prob: Instance, w_start: np.ndarray, beta_start: float, *, scale
     """
     nlp, z0, lower, upper, p, lay, opts = _build(prob, w_start, beta_start, scale)
     res = solve(nlp, z0, lower, upper, p, opts)
+    if lay.delayed and STATUS[int(res.status)] == "converged":
+        res = _exact_margin_polish(prob, nlp, lower, upper, p, lay, opts, res)
     w, beta = _design_of(prob, res.z, lay, p)
     value = true_values(prob, w, beta).value
     f_scale = float(p["f_scale"])
@@ -267,6 +275,57 @@ def _solve_from(prob: Instance, w_start: np.ndarray, beta_start: float, *, scale
     return Run(w=w, beta=beta, value=value, kkt=kkt, status=status, iterations=iters,
                 evaluations=int(res.evaluations), history=np.asarray(res.history)[: iters + 1],
                 multipliers=y[:n_rows] if n_rows else None)
+
+
+#: a margin polish is tried where the multiplier of the stability row times the exact margin's excess (an
+#: estimate of the relative decrease of the objective) is above this
+_MARGIN_POLISH_GAIN = 1e-7
+#: at most this many polishing solves
+_MARGIN_POLISHES = 2
+
+
+def _exact_margin_polish(prob: Instance, nlp, lower, upper, p, lay: Layout, opts, res):
+    """Re-solve with the stability row shifted until the *exact* margin of an active row is m_min.
+
+    The row bounds the smooth Λ_T ≥ λ_max (``lambda_max_bound``), so at a
+    solution on it the exact margin max_stable_s1(βτ) − λ_max τ exceeds m_min
+    by τ(Λ_T − λ_max) ≤ 2 T log(n−1) τ (``_LSE_SLACK`` / 2 at most), and
+    where the margin binds the design is that much conservative (n = 12,
+    range 3, m_min = 0.3: 1e-4 relative in max σ).  The gap is measured on
+    the solution and the row's constant lowered by it; the previous solution
+    is strictly feasible for the shifted row and warm-starts the next solve
+    (same compiled program: the constant is data).  A polished solve is kept
+    only if it converges with exact margin ≥ m_min and a value no higher.
+    Returns the solver result to use.
+    """
+    stability_row = (prob.n - 1) * len(lay.max_terms)
+    target, shifted = float(p["m_min_ip"]), p
+    best, best_value = res, None
+    for _ in range(_MARGIN_POLISHES):
+        w, beta = _design_of(prob, best.z, lay, shifted)
+        # the row's own constant m_min_ip (a hair above m_min) is the target of the exact margin
+        excess = feasibility.exact_margin(w, beta, prob.tau) - target
+        # the multiplier (the objective is scaled to O(1), the row is in units of λτ) estimates the relative
+        # gain of the shift: polish only where it is above _MARGIN_POLISH_GAIN
+        if not float(np.asarray(best.y)[stability_row]) * excess > _MARGIN_POLISH_GAIN:
+            break
+        if best_value is None:
+            best_value = true_values(prob, w, beta).value
+        shifted = dict(shifted, m_min_ip=float(shifted["m_min_ip"]) - excess)
+        trial = solve(nlp, best.z, lower, upper, shifted, opts)
+        if STATUS[int(trial.status)] != "converged":
+            # as in _solve_from: a stopped run's point may be optimal with the best multipliers
+            cert = certify(nlp, trial.z, lower, upper, shifted)
+            if not cert.kkt <= prob.options.tol:
+                break
+            trial = trial._replace(kkt=cert.kkt, y=cert.y, status=np.int32(1))
+        w_t, beta_t = _design_of(prob, trial.z, lay, shifted)
+        value_t = true_values(prob, w_t, beta_t).value
+        if not (feasibility.exact_margin(w_t, beta_t, prob.tau) >= prob.constraints.m_min and value_t <= best_value):
+            break
+        best, best_value = trial._replace(iterations=best.iterations + trial.iterations,
+                                          evaluations=best.evaluations + trial.evaluations), value_t
+    return best
 
 
 def _feasible(prob: Instance, w: np.ndarray, beta: float, *, scale: bool):
