@@ -410,6 +410,20 @@ def test_margins_above_a_quarter_reset_beta_downwards():
         rd.optimize(0.5 * mask, P, beta0=2.0, allowed=mask, constraints=rd.DesignConstraints(m_min=0.8))
 
 
+def test_an_unreachable_risk_cutoff_warns():
+    """Path n = 9, max_collision with ε = 0.05: the best σ on a path (0.351) is above the cutoff d / Φ⁻¹(1 − ε)
+    (scipy's normal quantile: 0.30398), so every pair's risk is infinite (review 2026-12-24: no warning before)."""
+    import scipy.stats
+
+    path = np.asarray(rd.topologies.communication_range(9, 1))
+    cutoff = P.d / scipy.stats.norm.isf(0.05)
+    with pytest.warns(RiskDesignWarning, match=rf"collision risk is infinite for 8 of 8 pairs \(pairs 1, 2, 3, 4, 5, "
+                                               rf"\.\.\.: σ_i >= {cutoff:.6g},.*raise collision.eps or platoon.d"):
+        res = rd.optimize(0.5 * path, P, beta0=2.0, allowed=path, objective="max_collision",
+                          collision=rd.Collision(c=1.5, eps=0.05))
+    assert np.all(res.sigma > cutoff) and np.all(np.isinf(res.collision_risk))
+
+
 def test_a_start_outside_the_link_bounds_is_clipped_into_them():
     """Path n = 12, k_min = 1, start weights spread over [0.2, 2]; independent: SLSQP on the epigraph (JAX gradients).
 

@@ -737,6 +737,29 @@ def _with_progress(starts, progress: bool):
     return tqdm(starts, desc="optimize", unit="start", leave=False)
 
 
+def _warn_infinite_risk(prob: Instance, sigma: np.ndarray, collision, detachment) -> None:
+    """Warn where a risk the objective minimises is infinite at the design (its surrogate is finite there).
+
+    Beyond σ = d/(κ(ε)√2) the value-at-risk of a pair is infinite; the
+    surrogate continues linearly (``CUTOFF_FRACTION``) so that the solver can
+    come back, and a design it cannot bring below the cutoff has a finite
+    objective but infinite risks.
+    """
+    quantities = set(prob.objective.quantities)
+    for name, risk, cut, what in (("collision", collision, prob.risk["cut_c"], "collision.eps or platoon.d"),
+                                  ("detachment", detachment, prob.risk["cut_d"], "detachment.eps, detachment.a or platoon.d")):
+        if name in quantities and risk is not None and np.any(np.isinf(risk)):
+            pairs = [int(i) + 1 for i in np.flatnonzero(np.isinf(risk))]
+            warnings.warn(f"optimize: the design's {name} risk is infinite for {len(pairs)} of {risk.size} pairs "
+                          f"(pairs {_shown_pairs(pairs)}: σ_i >= {cut:.6g}, where the value-at-risk has no finite "
+                          f"value; the objective reports its surrogate): no design on these links reaches below it, "
+                          f"allow more links, raise {what}", RiskDesignWarning, stacklevel=4)
+
+
+def _shown_pairs(pairs: list) -> str:
+    return ", ".join(map(str, pairs[:5])) + (", ..." if len(pairs) > 5 else "")
+
+
 def _finish(prob: Instance, best, runs, uniform: Run | None, start_time: float, *, relaxed=None) -> DesignResult:
     run, label = best
     reason = run.status
@@ -756,6 +779,7 @@ def _finish(prob: Instance, best, runs, uniform: Run | None, start_time: float, 
     platoon = prob.platoon
     collision = prob.collision.risk(sig, d=platoon.d) if prob.collision is not None and platoon.d else None
     detachment = prob.detachment.risk(sig, d=platoon.d) if prob.detachment is not None and platoon.d else None
+    _warn_infinite_risk(prob, sig, collision, detachment)
     worst = tau_worst = worst_sigma = None
     if platoon.is_interval:
         worst, tau_worst, worst_sigma = _certify_interval(prob, w, beta)
