@@ -5,7 +5,8 @@ Peers (what a user with JAX would write): scipy's SLSQP on the epigraph form
 Jacobian of ``rd.sigma`` by ``jax.jacrev`` (jitted), and scipy's L-BFGS-B on
 the same objective ``max_i σ_i`` with ``jax.value_and_grad`` (jitted).  All
 three start from the same point; the peers' functions (and the clock's own jitted evaluation of each iterate) are compiled before
-the clock starts.  "Time to 1e-6" is the wall time until the objective is
+the clock starts.  Each peer runs three times and the run with the median
+time is reported, as ours is the median of five warm runs.  "Time to 1e-6" is the wall time until the objective is
 within 1e-6 (relative) of the reference value: σ* (Lemma 2, closed form)
 for all pairs, otherwise the best value any method reached.
 
@@ -94,6 +95,23 @@ def peers(mask, w0, beta0):
     # the clock's own evaluation (max σ of the iterate, inside S?) jitted and compiled too: it is not the peer's work
     progress = jax.jit(lambda z: (jnp.max(sig(z)), margin(z)))
     jax.block_until_ready(progress(jnp.asarray(z0)))
+    runs = [_peer_runs(m, z0, x0, cons_f, cons_j, max_vg, progress) for _ in range(_PEER_RUNS)]
+    return [r[0] for r in runs], [r[1] for r in runs]
+
+
+#: runs of each peer per row (the median is reported, like ours; review 2026-12-24: single peer runs in a later
+#: time window than ours swung the range-2 ratio between 3.8x and 20x on the loaded machine)
+_PEER_RUNS = 3
+
+
+def _median_clock(clocks, reference):
+    """The run whose time to the reference is the median (``never`` counts as the longest)."""
+    order = sorted(clocks, key=lambda c: (c.time_to(reference) is None, c.time_to(reference) or 0.0))
+    return order[len(order) // 2]
+
+
+def _peer_runs(m, z0, x0, cons_f, cons_j, max_vg, progress):
+    """One run of SLSQP (epigraph) and one of L-BFGS-B (max σ) from the same start, each with its own clock."""
     slsqp = Clock()
 
     def slsqp_cb(z):
@@ -145,26 +163,28 @@ def table_n20():
         mask, w0, beta0 = problem(20, r)
         t_ours, res = ours(mask, w0, beta0)
         t_solver, res_solver = ours(mask, w0, beta0, guard=False)
-        slsqp, lbfgsb = peers(mask, w0, beta0)
-        reference = float(rd.sigma_star(G, TAU)) if r is None else min(res.sigma.max(), slsqp.best(), lbfgsb.best())
+        slsqp_runs, lbfgsb_runs = peers(mask, w0, beta0)
+        reference = float(rd.sigma_star(G, TAU)) if r is None else \
+            min(res.sigma.max(), *(c.best() for c in slsqp_runs + lbfgsb_runs))
+        slsqp, lbfgsb = _median_clock(slsqp_runs, reference), _median_clock(lbfgsb_runs, reference)
         ours_gap = res.sigma.max() / reference - 1
         t_ours_to = t_ours if ours_gap <= TARGET else None
         rows.append((label, reference, res, t_ours_to, slsqp, lbfgsb))
         print(f"\nn = 20, {label}: reference max σ = {reference:.12f}"
               f"{' (σ*, Lemma 2)' if r is None else ' (best of all methods)'}")
-        print(f"  {'method':<44}{'time to 1e-6':>14}{'best max σ / ref - 1':>24}{'evals':>8}{'ratio':>9}")
-        print(f"  {'riskdesign.optimize (warm, median of 5)':<44}{fmt_time(t_ours_to):>14}{ours_gap:>24.2e}"
+        print(f"  {'method':<52}{'time to 1e-6':>14}{'best max σ / ref - 1':>24}{'evals':>8}{'ratio':>9}")
+        print(f"  {'riskdesign.optimize (warm, median of 5)':<52}{fmt_time(t_ours_to):>14}{ours_gap:>24.2e}"
               f"{res.n_evaluations:>8}{'1.0':>9}")
         solver_gap = res_solver.sigma.max() / reference - 1
         t_solver_to = t_solver if solver_gap <= TARGET else None
-        print(f"  {'  the same, solver only (uniform_guard=False)':<44}{fmt_time(t_solver_to):>14}"
+        print(f"  {'  the same, solver only (uniform_guard=False)':<52}{fmt_time(t_solver_to):>14}"
               f"{solver_gap:>24.2e}{res_solver.n_evaluations:>8}"
               f"{'never' if t_solver_to is None else f'{t_solver / t_ours:.1f}':>9}")
-        for name, clock in (("scipy SLSQP + jax.jacrev (epigraph)", slsqp),
-                            ("scipy L-BFGS-B + jax.value_and_grad (max σ)", lbfgsb)):
+        for name, clock in ((f"scipy SLSQP + jax.jacrev (epigraph, median of {_PEER_RUNS})", slsqp),
+                            (f"scipy L-BFGS-B + jax.value_and_grad (median of {_PEER_RUNS})", lbfgsb)):
             t = clock.time_to(reference)
             ratio = "inf" if t is None else f"{t / t_ours:.1f}"
-            print(f"  {name:<44}{fmt_time(t):>14}{clock.best() / reference - 1:>24.2e}{len(clock.trace):>8}"
+            print(f"  {name:<52}{fmt_time(t):>14}{clock.best() / reference - 1:>24.2e}{len(clock.trace):>8}"
                   f"{ratio:>9}")
         print(f"  ours: {_how(res)}, KKT residual {res.kkt_residual:.1e}, "
               f"converged = {res.converged}, total wall {t_ours * 1e3:.1f} ms")

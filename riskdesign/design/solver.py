@@ -701,7 +701,8 @@ def solve(nlp: NLP, z0, lower, upper, params, options: SolverOptions = SolverOpt
             return None
         if int(new.status) != 0:
             return new, True
-        recent.append((float(new.errors[0]), float(new.alpha)))
+        # np.asarray first: indexing the device array would dispatch a slice program (~0.1 ms an iteration)
+        recent.append((float(np.asarray(new.errors)[0]), float(new.alpha)))
         if _stalled(recent):
             return new._replace(status=jnp.asarray(7, jnp.int32)), True
         return progs.direction(new, bounds, new.point.z, new.point.c), False
