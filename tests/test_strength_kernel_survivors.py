@@ -70,11 +70,11 @@ def _lambert_w_chains(a, b, tau, count):
     return out[np.lexsort((-out.imag, -out.real))]
 
 
-@pytest.mark.xfail(strict=True, reason="known limitation (bug 3 of issue 16, delay_rightmost_roots' Notes): "
-                   "the collocation doubling stops on the number of resolved roots, so a root between the "
-                   "returned ones can be missing for larger k")
 def test_sixteen_rightmost_roots_of_two_coupled_chains_are_the_lambert_w_ones():
-    """k = 16 rightmost roots of a diagonalisable 2-state system equal its two Lambert W chains (strict xfail: bug 3)."""
+    """k = 16 rightmost roots of a diagonalisable 2-state system equal its two Lambert W chains.
+
+    Failed with k + 8 collocation points (bug 3 of issue 16: a root between the returned ones was missing); the
+    mutant k * 8 passed it, which revealed the bug.  Fixed with 2k + 8 points (2026-12-24)."""
     a = np.array([-0.7987269931970333, -0.7703644796363598])
     b = np.array([-0.006081286157910704, -0.45321849220753485])
     tau, k = 1.8119744489494758, 16
@@ -83,6 +83,21 @@ def test_sixteen_rightmost_roots_of_two_coupled_chains_are_the_lambert_w_ones():
     ref = _lambert_w_chains(a, b, tau, k + 40)
     roots = delay_rightmost_roots(v @ np.diag(a) @ vi, v @ np.diag(b) @ vi, tau, k=k)
     np.testing.assert_allclose(np.sort(roots.real)[::-1][:k], ref.real[:k], rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_many_rightmost_roots_match_the_lambert_w_chains(seed):
+    """k = 16-48 rightmost roots of random diagonalisable 2-state systems against their Lambert W chains (scipy):
+    the systems of the search that found bug 3 (with k + 8 points 7 and 8 of 150 per seed missed a root)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(6):
+        a, b, tau = rng.uniform(-3, 1, 2), rng.uniform(-3, 3, 2), rng.uniform(0.2, 3)
+        k = int(rng.integers(16, 49))
+        v = np.array([[1.0, rng.uniform(-0.5, 0.5)], [rng.uniform(-0.5, 0.5), 1.0]])
+        vi = np.linalg.inv(v)
+        ref = _lambert_w_chains(a, b, tau, k + 40)
+        roots = delay_rightmost_roots(v @ np.diag(a) @ vi, v @ np.diag(b) @ vi, tau, k=k)
+        np.testing.assert_allclose(np.sort(roots.real)[::-1][:k], ref.real[:k], rtol=1e-7, atol=1e-7)
 
 
 # Gauss-Kronrod (7, 15) nodes and weights as published (Piessens et al., QUADPACK 1983, qk15: xgk, wgk, wg)

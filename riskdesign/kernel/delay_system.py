@@ -504,7 +504,10 @@ def _take(roots, k):
 
 def _scaled_roots(a0, a1, k):
     """k rightmost roots of det(zI - a0 - a1 e^{-z}); collocation doubled until resolved."""
-    points = max(16, k + 8)
+    # 2k + 8, not k + 8: the doubling stops on the *number* of resolved roots, and with k + 8 points a root
+    # between the returned ones could be missing (13 of 270 Lambert-W systems at k = 16-48; none of 300 with
+    # 2k + 8, which costs ~2x the points only where k > 8)
+    points = max(16, 2 * k + 8)
     while True:
         eigs = _generator_eigenvalues(a0, a1, points)
         eigs = eigs[np.argsort(-eigs.real)][: max(3 * k, k + 12)]
@@ -571,7 +574,7 @@ def delay_rightmost_roots(A0, A1, tau, k: int = 6):
     :math:`\varphi'(0) = A_0\varphi(0) + A_1\varphi(-\tau)` has the
     characteristic roots as spectrum; its Chebyshev collocation (Breda, Maset
     & Vermiglio 2005, as in :func:`riskdesign.rightmost_roots`) on
-    ``M + 1`` points (``M = max(16, k + 8)``, doubled while fewer than k + 1
+    ``M + 1`` points (``M = max(16, 2k + 8)``, doubled while fewer than k + 1
     roots are resolved) gives candidates, each refined by successive linear
     problems (Ruhe 1973; quadratic also at semi-simple multiple roots) and
     kept if the smallest singular value of the characteristic matrix is
@@ -582,13 +585,13 @@ def delay_rightmost_roots(A0, A1, tau, k: int = 6):
     limitation.  Without a delayed term (``tau = 0`` or ``A1 = 0``) the roots
     are the N eigenvalues of :math:`A_0 + A_1` (fewer than k if k > N).
 
-    Known limitation (found by mutation testing, 2026-12-24): for large k
-    the doubling of the collocation stops on the *number* of resolved roots,
-    so the returned set can miss a root between the ones returned (e.g. a
-    block-diagonal system of two scalar equations at ``tau = 1.69`` with
-    ``k = 18``, checked against Lambert W).  The rightmost few roots, which
-    :func:`delay_is_stable` and the covariance's status use, are not
-    affected in the tests.
+    The doubling stops on the *number* of resolved roots.  With ``M = k + 8``
+    (until 2026-12-24, found by mutation testing) a root between the
+    returned ones could be missing for large k: 13 of 270 diagonalisable
+    systems with k = 16–48 against their Lambert W chains; with 2k + 8 none
+    of 300 (tests/test_strength_kernel_survivors.py).  The rightmost few
+    roots, which :func:`delay_is_stable` and the covariance's status use,
+    were not affected in the tests.
     """
     a0, a1, tau = _roots_arrays(A0, A1, tau)
     k = check_integer(k, "k", low=1)
