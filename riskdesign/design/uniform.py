@@ -29,6 +29,9 @@ from .instance import HISTORY_COLUMNS, Instance, Run, true_values
 
 __all__ = ["best_uniform", "mask_modes", "gaps_tie"]
 
+#: points of the coarse grid in the gain coordinate before Brent (β fixed); spacing 2.5 in u
+_BRENT_GRID = 25
+
 
 def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = True) -> Run | None:
     r"""The best design with one common weight r on every allowed link (and β): the guard and a start.
@@ -97,9 +100,18 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
                                    x_start + np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 0.3]])})
         x = res.x
     else:
-        res = so.minimize_scalar(lambda u: objective(np.array([u, 0.0])), bounds=(-30.0, 30.0), method="bounded",
-                                 options={"xatol": xatol, "maxiter": 500})
-        x = np.array([res.x, 0.0])
+        # a coarse grid first, then Brent on the bracket of its best point: Brent's first points on (-30, 30)
+        # (u = ±7.1) can both be +inf (the rate problem's cap σ_i <= Δ), and it then ended at an infinite value
+        # although finite designs exist (β fixed, max_rate)
+        grid = np.linspace(-30.0, 30.0, _BRENT_GRID)
+        values = np.array([objective(np.array([u, 0.0])) for u in grid])
+        best = int(np.argmin(values))
+        bracket = (grid[max(best - 1, 0)], grid[min(best + 1, grid.size - 1)])
+        # precise: Brent to 1e-9 (one variable: cheap), since at a kink of max σ the error is linear in xatol
+        res = so.minimize_scalar(lambda u: objective(np.array([u, 0.0])), bounds=bracket, method="bounded",
+                                 options={"xatol": 1e-9 if precise else xatol, "maxiter": 500})
+        x = np.array([res.x if res.fun <= values[best] else grid[best], 0.0])
+        res.nfev += grid.size
     nit, nfev = int(res.nit), int(res.nfev)
     if precise:
         free = 2 if prob.free_beta else 1   # with β fixed only the gain coordinate moves
