@@ -10,8 +10,8 @@ the candidate that the driver certifies before compiling the solver.
 
 from __future__ import annotations
 
-import math
 import functools
+import math
 from typing import Callable
 
 import jax
@@ -54,7 +54,6 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
     unit = prob.mask.astype(np.float64)
     c = prob.constraints
     lam_unit, q_unit = modes if modes is not None else mask_modes(prob)
-    lam_max = float(lam_unit[-1])
     degree = unit.sum(axis=1)
     # Ξ of the unit design from the mask's eigenvalues at hand (Ξ = n Σ_j 1/λ_j)
     r_lo = max(prob.n * float(np.sum(1.0 / lam_unit[1:])) / c.xi_max if c.xi_max is not None else 0.0, c.k_min)
@@ -64,25 +63,21 @@ def best_uniform(prob: Instance, modes: tuple | None = None, *, precise: bool = 
     if c.total_budget is not None:
         caps.append(c.total_budget / float(prob.rows.size))
     cap = min(caps)
-    tau = prob.tau
+    # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
+    # each evaluation (the design's r and β, its σ and the objective) is one call of one compiled program
+    program = _uniform_program(prob, *nonzero_modes(lam_unit, q_unit), r_lo, cap)
+
+    def objective(x):
+        return float(program(x)[0])
 
     def design(x):
-        """(r, β) of the search coordinates x (None for r if no r is feasible at that β): as in ``_uniform_values``."""
-        beta = prob.beta0 if not prob.free_beta else float(np.clip(prob.beta0 * math.exp(x[1]), prob.beta_lo,
-                                                                    prob.beta_hi))
-        hi = cap
-        if tau > 0:
-            hi = min(hi, (float(max_stable_s1(beta * tau)) - c.m_min * (1 + 1e-6)) / (lam_max * tau))
-        if not hi > r_lo:
-            return None, beta
-        return r_lo + (hi - r_lo) / (1.0 + math.exp(-x[0])), beta
+        """(r, β) of the search coordinates x, r None where no r is feasible at that β."""
+        _, r, beta, usable = program(x)
+        return (float(r) if bool(usable) else None), float(beta)
 
     x_start = _feasible_start(design, prob)
     if x_start is None:
         return None
-    # every uniform design r A has the modes of A with eigenvalues r λ(A): one eigh for the whole search, and
-    # each evaluation (the design's r and β, its σ and the objective) is one call of one compiled program
-    objective = _uniform_program(prob, *nonzero_modes(lam_unit, q_unit), r_lo, cap)
 
     import scipy.optimize as so
 
@@ -151,7 +146,7 @@ def _feasible_start(design: Callable, prob: Instance) -> np.ndarray | None:
 
 
 def _uniform_program(prob: Instance, lam_nz: np.ndarray, u2: np.ndarray, r_lo: float, cap: float) -> Callable:
-    """``evaluate(x)``: the objective of the uniform design at the search coordinates x (2,), one program call.
+    """``evaluate(x) -> (objective, r, β, usable)`` of the uniform design at the search coordinates x (2,): one call.
 
     The constants (modes, bounds, risk constants) are bound here; the
     program is compiled once per mask size and objective
@@ -174,8 +169,9 @@ def _uniform_program(prob: Instance, lam_nz: np.ndarray, u2: np.ndarray, r_lo: f
     # the executable is looked up once: every call has the same shapes (the lookup costs more than the call)
     program = quick_compiled(_uniform_values, (np.zeros(2), flat), static)
 
-    def evaluate(x: np.ndarray) -> float:
-        return float(program(np.asarray(x, dtype=np.float64), flat))
+    def evaluate(x: np.ndarray) -> tuple:
+        # device arrays: a caller converts only what it reads (the search reads the objective alone)
+        return program(np.asarray(x, dtype=np.float64), flat)
 
     return evaluate
 
@@ -192,7 +188,7 @@ def _unpack(flat, packing):
 @functools.partial(jax.jit, static_argnames=("terms", "pair_index", "method", "velocity", "free_beta", "delayed",
                                              "packing"))
 def _uniform_values(x, flat, *, terms, pair_index, method, velocity, free_beta, delayed, packing):
-    r"""The true objective (:func:`~riskdesign.design.instance.modal_values`) of the uniform design at x (2,).
+    r"""The true objective (:func:`~riskdesign.design.instance.modal_values`), r, β and whether r is feasible, at x (2,).
 
     x = (u, v): β = clip(β0 e^v, β_lo, β_hi) (β0 with β fixed) and
     r = r_lo + (r_hi(β) − r_lo)/(1 + e^{−u}), where r_hi(β) = min(caps,
@@ -205,10 +201,10 @@ def _uniform_values(x, flat, *, terms, pair_index, method, velocity, free_beta, 
     hi = s["cap"]
     if delayed:
         hi = jnp.minimum(hi, (max_stable_s1(beta * s["tau"]) - s["m_min"] * (1 + 1e-6)) / (s["lam_max"] * s["tau"]))
-    r = s["r_lo"] + (hi - s["r_lo"]) / (1.0 + jnp.exp(-x[0]))
-    usable = (hi > s["r_lo"]) & (r > 0)
+    r_design = s["r_lo"] + (hi - s["r_lo"]) / (1.0 + jnp.exp(-x[0]))
+    usable = (hi > s["r_lo"]) & (r_design > 0)
     # outside the usable range the design is evaluated at a stand-in r, then discarded (no inf/NaN in the maths)
-    r = jnp.where(usable, r, jnp.maximum(s["r_lo"], 1.0))
+    r = jnp.where(usable, r_design, jnp.maximum(s["r_lo"], 1.0))
     lam_r = r * lam
     phi = mode_variance(lam_r, beta, s["tau"], method=method)
     sig = s["g"] * jnp.sqrt(jnp.maximum(u2 @ phi, 1e-300))
@@ -222,7 +218,7 @@ def _uniform_values(x, flat, *, terms, pair_index, method, velocity, free_beta, 
     xi = (lam.shape[0] + 1) * jnp.sum(1.0 / lam_r)   # Ξ = n Σ_j 1/λ_j over the n − 1 non-zero modes
     value = objective_value(jnp.where(ok, sig, 1.0), xi, r * s["links"], terms, par, pair_index, xp=jnp,
                             sigma_v=sig_v)
-    return jnp.where(ok, value + r * s["link_cost"], jnp.inf)
+    return jnp.where(ok, value + r * s["link_cost"], jnp.inf), r_design, beta, usable
 
 
 def mask_modes(prob: Instance) -> tuple:
